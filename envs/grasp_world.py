@@ -1,0 +1,335 @@
+"""GraspWorld: a raw-MuJoCo scene of one floating hand and one free object, for planning and testing grasps.
+
+The object's frame coincides with the world frame when the object is at rest at its start pose, so
+object-frame quantities need no conversion until the object moves. The hand's base is a free body
+welded to a mocap body: moving the mocap drives the hand with a stiff but compliant weld.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from taskgrasp_skill.envs.objects.base import ObjectInstance
+from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
+from taskgrasp_skill.envs.render import add_studio
+from taskgrasp_skill.envs.transforms import pose_to_matrix, matrix_to_pose, invert
+from taskgrasp_skill.exceptions import InvalidInputError, SimulationError
+from taskgrasp_skill.hands import HandSpec, get_hand
+from taskgrasp_skill.hands.mjcf import add_hand
+
+OBJECT = "object"
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One hand-object contact: object part, position and normal (object frame), normal force (N)."""
+
+    part: str
+    pos: np.ndarray
+    normal: np.ndarray
+    force: float
+    hand_geom: str
+
+
+@dataclass(frozen=True)
+class HoldResult:
+    """Outcome of lift + shake + hold: did the object stay in the hand, and how far did it slip."""
+
+    held: bool
+    slip: float  # metres: object-origin displacement in the palm frame, start of lift -> end of hold
+    rotation_slip: float  # radians
+    in_contact: bool
+    reason: str = ""
+
+
+class GraspWorld:
+    """One hand (floating) and one object (free body) with the package's physics settings."""
+
+    def __init__(self, hand: HandSpec | str, obj: ObjectInstance, physics: PhysicsSettings = DEFAULT_PHYSICS):
+        self.hand = get_hand(hand) if isinstance(hand, str) else hand
+        self.obj = obj
+        self.physics = physics
+        root = ET.Element("mujoco", model=f"grasp_{self.hand.name}_{obj.object_class}")
+        ET.SubElement(root, "compiler", angle="radian", autolimits="true")
+        root.append(physics.option_element())
+        world = ET.SubElement(root, "worldbody")
+        add_studio(root, floor_z=None)  # sky and lights only: pictures of trials are readable
+        world.append(obj.body_element(OBJECT, physics))
+        # While the fingers close, the object is pinned to its start pose by a soft weld (as a static object in
+        # a grasp planner): with gravity off and nothing else holding it, the first finger to touch would
+        # push it away. It is released and left to settle before the hold test.
+        ET.SubElement(world, "body", name=f"{OBJECT}_anchor", mocap="true")
+        add_hand(root, world, self.hand, "floating", "hand_", physics, pos=(0.0, 0.0, 1.0))
+        eq = ET.SubElement(root, "equality")
+        ET.SubElement(eq, "weld", name=f"{OBJECT}_pin", body1=f"{OBJECT}_anchor", body2=OBJECT,
+                      relpose="0 0 0 1 0 0 0", solref="0.004 1")
+        self.model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._obj_body = m.body(OBJECT).id
+        self._obj_qadr = m.jnt_qposadr[m.joint(f"{OBJECT}_free").id]
+        self._obj_dadr = m.jnt_dofadr[m.joint(f"{OBJECT}_free").id]
+        self._base_qadr = m.jnt_qposadr[m.joint("hand_base_free").id]
+        self._base_dadr = m.jnt_dofadr[m.joint("hand_base_free").id]
+        self._mocap = m.body_mocapid[m.body("hand_mocap").id]
+        self._pin = m.equality(f"{OBJECT}_pin").id
+        self._palm_site = m.site("hand_palm_frame").id
+        self._tip_sites = [m.site(f"hand_{t.name}").id for t in self.hand.fingertips]
+        self._finger_qadr = np.array([m.jnt_qposadr[m.joint(f"hand_{n}").id] for n in self.hand.joint_names])
+        self._finger_dadr = np.array([m.jnt_dofadr[m.joint(f"hand_{n}").id] for n in self.hand.joint_names])
+        self.hand_geoms = np.array([g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith("hand_")])
+        self.object_geoms = np.flatnonzero(m.geom_bodyid == self._obj_body)
+        self.geom_part = {int(g): m.geom(g).name[len(OBJECT) + 1:].rsplit("_", 1)[0] for g in self.object_geoms}
+        self._is_hand = np.zeros(m.ngeom, bool)
+        self._is_hand[self.hand_geoms] = True
+        self._is_obj = np.zeros(m.ngeom, bool)
+        self._is_obj[self.object_geoms] = True
+        s = self.hand.palm
+        self.base_T_palm = pose_to_matrix(s.pos, s.quat)
+        self.palm_T_base = invert(self.base_T_palm)
+        self.reset()
+
+    # ---- state ---------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Object at rest at the origin (object frame = world frame), gravity off, hand parked above."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.model.opt.gravity[:] = 0.0
+        self.model.opt.noslip_iterations = self.physics.noslip_iterations
+        self.data.qpos[self._obj_qadr:self._obj_qadr + 7] = (0, 0, 0, 1, 0, 0, 0)
+        self.data.eq_active[self._pin] = 0
+        self.set_palm_pose(pose_to_matrix((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)))
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_palm_pose(self, world_T_palm: np.ndarray) -> None:
+        """Teleport the hand (base joint and mocap target) so its palm frame is at `world_T_palm`."""
+        pos, quat = matrix_to_pose(world_T_palm @ self.palm_T_base)
+        self.data.qpos[self._base_qadr:self._base_qadr + 3] = pos
+        self.data.qpos[self._base_qadr + 3:self._base_qadr + 7] = quat
+        self.data.qvel[self._base_dadr:self._base_dadr + 6] = 0.0
+        self.data.mocap_pos[self._mocap] = pos
+        self.data.mocap_quat[self._mocap] = quat
+
+    def move_palm_target(self, world_T_palm: np.ndarray) -> None:
+        """Move only the mocap target: the weld pulls the hand there over the next steps."""
+        pos, quat = matrix_to_pose(world_T_palm @ self.palm_T_base)
+        self.data.mocap_pos[self._mocap] = pos
+        self.data.mocap_quat[self._mocap] = quat
+
+    def set_fingers(self, q: np.ndarray) -> None:
+        """Teleport the finger joints to independent configuration `q` and hold it with the servos."""
+        q = self.hand.check_q(q)
+        self.data.qpos[self._finger_qadr] = self.hand.full_q(q)
+        self.data.qvel[self._finger_dadr] = 0.0
+        self.data.ctrl[:] = q
+
+    def palm_pose(self) -> np.ndarray:
+        """World pose of the palm frame (4x4)."""
+        return _site_matrix(self.data, self._palm_site)
+
+    def object_pose(self) -> np.ndarray:
+        """World pose of the object frame (4x4)."""
+        q = self.data.qpos[self._obj_qadr:self._obj_qadr + 7]
+        return pose_to_matrix(q[:3], q[3:])
+
+    def fingertips(self) -> np.ndarray:
+        """World positions of the fingertip sites, (n_fingers, 3)."""
+        return self.data.site_xpos[self._tip_sites].copy()
+
+    def finger_q(self) -> np.ndarray:
+        """Current independent finger joint angles (the `fcon` feature)."""
+        full = dict(zip(self.hand.joint_names, self.data.qpos[self._finger_qadr]))
+        return np.array([full[j.name] for j in self.hand.independent_joints])
+
+    # ---- collision queries (no stepping) ---------------------------------------------------
+    def hand_object_penetration(self) -> float:
+        """Deepest hand-object penetration (m, >= 0) at the current configuration, by collision query only."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_collision(self.model, self.data)
+        c = self.data.contact[: self.data.ncon]
+        if self.data.ncon == 0:
+            return 0.0
+        g1, g2 = c.geom1, c.geom2
+        mask = (self._is_hand[g1] & self._is_obj[g2]) | (self._is_obj[g1] & self._is_hand[g2])
+        return float(max(0.0, -c.dist[mask].min())) if mask.any() else 0.0
+
+    def approach(
+        self,
+        world_T_palm_start: np.ndarray,
+        q_open: np.ndarray,
+        max_travel: float = 0.6,
+        step: float = 0.004,
+        backoff: float = 0.004,
+    ) -> np.ndarray | None:
+        """Move the open hand along its approach axis (+z of the palm) until it first touches the object.
+
+        Returns the palm pose `backoff` metres before first contact, or None if the hand starts in
+        collision or never touches the object within `max_travel`.
+        """
+        self.set_fingers(q_open)
+        z = world_T_palm_start[:3, 2]
+        pose = world_T_palm_start.copy()
+
+        def touching(d: float) -> bool:
+            pose[:3, 3] = world_T_palm_start[:3, 3] + d * z
+            self.set_palm_pose(pose)
+            return self.hand_object_penetration() > 0.0
+
+        if touching(0.0):
+            return None
+        lo = 0.0
+        d = step
+        while d <= max_travel and not touching(d):
+            lo, d = d, d + step
+        if d > max_travel:
+            return None
+        hi = d
+        for _ in range(8):  # bisection to step / 256
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if touching(mid) else (mid, hi)
+        result = world_T_palm_start.copy()
+        result[:3, 3] = world_T_palm_start[:3, 3] + max(0.0, lo - backoff) * z
+        self.set_palm_pose(result)
+        mujoco.mj_forward(self.model, self.data)
+        return result
+
+    # ---- physics ------------------------------------------------------------------------------
+    def step(self, n: int = 1) -> None:
+        """Advance the simulation by n steps; raise SimulationError if it diverges."""
+        for _ in range(n):
+            mujoco.mj_step(self.model, self.data)
+        if not np.all(np.isfinite(self.data.qpos)) or self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+            raise SimulationError("simulation diverged (non-finite state or bad accelerations)")
+
+    def close(self, q_closed: np.ndarray, duration: float = 0.5, settle: float = 0.1) -> None:
+        """Drive the servos to `q_closed` (force-limited: fingers stop on the object), release it, settle."""
+        q_closed = self.hand.check_q(q_closed)
+        q_start = self.finger_q()
+        n = int(round(duration / self.model.opt.timestep))
+        self.data.eq_active[self._pin] = 1
+        try:
+            for i in range(n):
+                s = min(1.0, (i + 1) / (0.6 * n))  # ramp the targets: slamming fingers shut knocks objects away
+                self.data.ctrl[:] = (1 - s) * q_start + s * q_closed
+                self.step()
+        finally:
+            self.data.eq_active[self._pin] = 0
+        self.step(int(round(settle / self.model.opt.timestep)))
+
+    def grasp(self, q_closed: np.ndarray, settle: float = 0.15) -> None:
+        """Close on the object, stiffen the grip and let the object settle in the hand (gravity still off)."""
+        self.close(q_closed)
+        self.lock()
+        self.step(int(round(settle / self.model.opt.timestep)))
+
+    def lock(self) -> None:
+        """Stiffen the grip: servo targets just past the current joints, so torques sit below the limit.
+
+        A servo at its force limit has no stiffness; a target `delta` beyond the contact posture
+        gives a preload of kp * delta and full stiffness against disturbances.
+        """
+        q = self.finger_q()
+        direction = np.sign(self.data.ctrl - q)
+        delta = 0.7 * self.hand.force_limit / self.hand.kp
+        self.data.ctrl[:] = np.clip(q + direction * delta, self.hand.lower, self.hand.upper)
+
+    def hand_object_contacts(self) -> list[Contact]:
+        """Current hand-object contacts, positions and normals in the object frame (normal into the object)."""
+        world_T_obj = self.object_pose()
+        obj_T_world = invert(world_T_obj)
+        out = []
+        force = np.zeros(6)
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if self._is_hand[g1] and self._is_obj[g2]:
+                hand_g, obj_g, sign = g1, g2, 1.0
+            elif self._is_obj[g1] and self._is_hand[g2]:
+                hand_g, obj_g, sign = g2, g1, -1.0
+            else:
+                continue
+            mujoco.mj_contactForce(self.model, self.data, i, force)
+            normal_w = sign * c.frame[:3]  # contact normal points from geom1 to geom2
+            out.append(Contact(
+                part=self.geom_part[obj_g],
+                pos=(obj_T_world @ np.append(c.pos, 1.0))[:3],
+                normal=obj_T_world[:3, :3] @ normal_w,
+                force=float(force[0]),
+                hand_geom=self.model.geom(hand_g).name,
+            ))
+        return out
+
+    def lift_shake_hold(
+        self,
+        lift: float = 0.10,
+        lift_time: float = 0.4,
+        shake_amplitude: float = 0.02,
+        shake_freq: float = 2.0,
+        shake_time: float = 0.5,
+        hold_time: float = 0.4,
+        tolerance: float = 0.01,
+    ) -> HoldResult:
+        """Gravity on; lift `lift` m, shake along the world axes, hold; the grasp holds if the object stays put.
+
+        The test measures the object's pose in the palm frame from the start of the lift to the end of
+        the hold: a slip beyond `tolerance` metres, losing all contact, or dropping fails the grasp.
+        """
+        m, d = self.model, self.data
+        dt = m.opt.timestep
+        m.opt.gravity[:] = self.physics.gravity
+        m.opt.noslip_iterations = self.physics.hold_noslip_iterations
+        palm_T_obj0 = invert(self.palm_pose()) @ self.object_pose()
+        start = self.palm_pose()
+        target = start.copy()
+        try:
+            n = int(round(lift_time / dt))
+            for i in range(n):
+                s = (i + 1) / n
+                s = 10 * s**3 - 15 * s**4 + 6 * s**5  # minimum jerk
+                target[:3, 3] = start[:3, 3] + (0, 0, lift * s)
+                self.move_palm_target(target)
+                self.step()
+            top = target[:3, 3].copy()
+            n = int(round(shake_time / dt))
+            for i in range(n):
+                t = (i + 1) * dt
+                phase = 2 * np.pi * shake_freq * t
+                # a Lissajous wiggle excites all three axes in one go
+                offset = shake_amplitude * np.array([np.sin(phase), np.sin(1.5 * phase), 0.5 * np.sin(2 * phase)])
+                offset *= min(1.0, 4 * t / shake_time) * min(1.0, 4 * (shake_time - t) / shake_time)
+                target[:3, 3] = top + offset
+                self.move_palm_target(target)
+                self.step()
+            target[:3, 3] = top
+            self.move_palm_target(target)
+            self.step(int(round(hold_time / dt)))
+        except SimulationError as exc:
+            return HoldResult(False, np.inf, np.inf, False, f"diverged: {exc}")
+        finally:
+            m.opt.noslip_iterations = self.physics.noslip_iterations
+        palm_T_obj1 = invert(self.palm_pose()) @ self.object_pose()
+        slip = float(np.linalg.norm(palm_T_obj1[:3, 3] - palm_T_obj0[:3, 3]))
+        dR = palm_T_obj0[:3, :3].T @ palm_T_obj1[:3, :3]
+        rot = float(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))
+        in_contact = len(self.hand_object_contacts()) > 0
+        held = slip <= tolerance and in_contact
+        reason = "" if held else ("dropped" if not in_contact else f"slipped {slip * 1000:.1f} mm")
+        return HoldResult(held, slip, rot, in_contact, reason)
+
+
+def _site_matrix(data: mujoco.MjData, site: int) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = data.site_xmat[site].reshape(3, 3)
+    T[:3, 3] = data.site_xpos[site]
+    return T
+
+
+def check_pose(T: np.ndarray, name: str = "pose") -> np.ndarray:
+    """Validate a 4x4 homogeneous transform."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InvalidInputError(f"{name} must be a finite 4x4 homogeneous transform; got shape {T.shape}")
+    return T

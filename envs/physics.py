@@ -1,0 +1,90 @@
+"""The one place for MuJoCo contact and solver settings that make grasps hold.
+
+Measured on floating-hand grasps of primitive objects (~170 grasps a row, lift + shake):
+MuJoCo defaults hold 48% of grasps; implicitfast + elliptic cones 56%; impratio 10 83%;
+condim 4 (torsional friction) 90%; stiff contacts (solref 0.005, solimp 0.95 0.99 0.001) cut the
+median slip from 2.4 mm to 1 mm; noslip iterations during the hold cut creep to ~0.02 mm / 3 s.
+robosuite rebuilds its sim on every reset and forces its own options, so environments call
+`apply(model)` after each build instead of relying on XML alone.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+
+# Collision bits: hand geoms never collide with each other (their links overlap at the joints) but
+# collide with everything else; objects and the table collide with everything.
+HAND_CONTYPE, HAND_CONAFFINITY = 2, 1
+WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """Solver and contact parameters shared by every scene of the package."""
+
+    timestep: float = 0.002  # 1 ms gained nothing in the study
+    integrator: str = "implicitfast"
+    cone: str = "elliptic"
+    impratio: float = 10.0
+    solver: str = "Newton"
+    iterations: int = 100
+    noslip_iterations: int = 0  # switched to `hold_noslip_iterations` while an object is held
+    hold_noslip_iterations: int = 5
+    condim: int = 4
+    friction: tuple[float, float, float] = (1.0, 0.01, 1e-4)
+    solref: tuple[float, float] = (0.005, 1.0)
+    solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
+    weld_solref: tuple[float, float] = (0.01, 1.0)  # mocap -> floating hand base
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+
+    def to_dict(self) -> dict:
+        """Plain-data form, stored in the grasp database's metadata."""
+        return asdict(self)
+
+    def option_element(self) -> ET.Element:
+        """The MJCF <option> element."""
+        return ET.Element(
+            "option",
+            timestep=f"{self.timestep}",
+            integrator=self.integrator,
+            cone=self.cone,
+            impratio=f"{self.impratio}",
+            solver=self.solver,
+            iterations=f"{self.iterations}",
+            noslip_iterations=f"{self.noslip_iterations}",
+            gravity=" ".join(map(str, self.gravity)),
+        )
+
+    def geom_attrs(self) -> dict[str, str]:
+        """Contact attributes every colliding geom carries."""
+        return {
+            "condim": str(self.condim),
+            "friction": " ".join(map(str, self.friction)),
+            "solref": " ".join(map(str, self.solref)),
+            "solimp": " ".join(map(str, self.solimp)),
+        }
+
+    def apply(self, model: mujoco.MjModel, geom_ids: np.ndarray | None = None) -> None:
+        """Write these settings into a compiled model (all geoms, or only `geom_ids`)."""
+        opt = model.opt
+        opt.timestep = self.timestep
+        opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{self.integrator.upper()}")
+        opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{self.cone.upper()}")
+        opt.impratio = self.impratio
+        opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{self.solver.upper()}")
+        opt.iterations = self.iterations
+        opt.noslip_iterations = self.noslip_iterations
+        opt.density, opt.viscosity = 0.0, 0.0  # robosuite's base.xml sets air; grasps are tested without it
+        opt.gravity[:] = self.gravity
+        ids = np.arange(model.ngeom) if geom_ids is None else np.asarray(geom_ids, dtype=int)
+        model.geom_condim[ids] = self.condim
+        model.geom_friction[ids] = self.friction
+        model.geom_solref[ids] = self.solref
+        model.geom_solimp[ids] = self.solimp
+
+
+DEFAULT_PHYSICS = PhysicsSettings()

@@ -1,0 +1,53 @@
+"""Rigid transforms as 4x4 matrices; quaternions wxyz (MuJoCo order) unless a name says xyzw."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def quat_wxyz_to_matrix(q) -> np.ndarray:
+    """3x3 rotation of a wxyz quaternion."""
+    w, x, y, z = q
+    return Rotation.from_quat([x, y, z, w]).as_matrix()
+
+
+def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
+    """wxyz quaternion of a rotation matrix, with w >= 0."""
+    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    q = np.array([w, x, y, z])
+    return q if q[0] >= 0 else -q
+
+
+def pose_to_matrix(pos, quat_wxyz) -> np.ndarray:
+    """4x4 transform from a position and a wxyz quaternion."""
+    T = np.eye(4)
+    T[:3, :3] = quat_wxyz_to_matrix(quat_wxyz)
+    T[:3, 3] = pos
+    return T
+
+
+def matrix_to_pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(position, wxyz quaternion) of a 4x4 transform."""
+    return T[:3, 3].copy(), matrix_to_quat_wxyz(T[:3, :3])
+
+
+def invert(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid 4x4 transform."""
+    Ti = np.eye(4)
+    Ti[:3, :3] = T[:3, :3].T
+    Ti[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return Ti
+
+
+def look_frame(approach: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
+    """3x3 rotation whose +z is `approach` and whose +x is `x_hint` made orthogonal to it."""
+    z = np.asarray(approach, float)
+    z = z / np.linalg.norm(z)
+    x = np.asarray(x_hint, float) - z * (np.asarray(x_hint, float) @ z)
+    n = np.linalg.norm(x)
+    if n < 1e-9:  # hint parallel to the approach: any perpendicular will do
+        x = np.cross(z, [1.0, 0, 0]) if abs(z[0]) < 0.9 else np.cross(z, [0, 1.0, 0])
+        n = np.linalg.norm(x)
+    x = x / n
+    return np.column_stack([x, np.cross(z, x), z])
