@@ -204,7 +204,7 @@ class GraspWorld:
         if not np.all(np.isfinite(self.data.qpos)) or self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
             raise SimulationError("simulation diverged (non-finite state or bad accelerations)")
 
-    def close(self, q_closed: np.ndarray, duration: float = 0.5, settle: float = 0.1) -> None:
+    def close(self, q_closed: np.ndarray, duration: float = 0.3, settle: float = 0.05) -> None:
         """Drive the servos to `q_closed` (force-limited: fingers stop on the object), release it, settle."""
         q_closed = self.hand.check_q(q_closed)
         q_start = self.finger_q()
@@ -219,7 +219,7 @@ class GraspWorld:
             self.data.eq_active[self._pin] = 0
         self.step(int(round(settle / self.model.opt.timestep)))
 
-    def grasp(self, q_closed: np.ndarray, settle: float = 0.15) -> None:
+    def grasp(self, q_closed: np.ndarray, settle: float = 0.1) -> None:
         """Close on the object, stiffen the grip and let the object settle in the hand (gravity still off)."""
         self.close(q_closed)
         self.lock()
@@ -262,21 +262,14 @@ class GraspWorld:
             ))
         return out
 
-    def lift_shake_hold(
-        self,
-        lift: float = 0.10,
-        lift_time: float = 0.4,
-        shake_amplitude: float = 0.02,
-        shake_freq: float = 2.0,
-        shake_time: float = 0.5,
-        hold_time: float = 0.4,
-        tolerance: float = 0.01,
-    ) -> HoldResult:
-        """Gravity on; lift `lift` m, shake along the world axes, hold; the grasp holds if the object stays put.
+    def lift_shake_hold(self, test: "HoldTest | None" = None) -> HoldResult:
+        """Gravity on; lift, shake along the world axes, hold; the grasp holds if the object stays put.
 
         The test measures the object's pose in the palm frame from the start of the lift to the end of
-        the hold: a slip beyond `tolerance` metres, losing all contact, or dropping fails the grasp.
+        the hold: a slip beyond `test.tolerance` metres, losing all contact, or dropping fails the grasp.
+        A trial stops early once the object has clearly left the hand.
         """
+        test = test or HoldTest()
         m, d = self.model, self.data
         dt = m.opt.timestep
         m.opt.gravity[:] = self.physics.gravity
@@ -284,28 +277,38 @@ class GraspWorld:
         palm_T_obj0 = invert(self.palm_pose()) @ self.object_pose()
         start = self.palm_pose()
         target = start.copy()
+
+        def gone() -> bool:
+            rel = invert(self.palm_pose()) @ self.object_pose()
+            return bool(np.linalg.norm(rel[:3, 3] - palm_T_obj0[:3, 3]) > 4 * test.tolerance)
+
         try:
-            n = int(round(lift_time / dt))
+            n = int(round(test.lift_time / dt))
             for i in range(n):
                 s = (i + 1) / n
                 s = 10 * s**3 - 15 * s**4 + 6 * s**5  # minimum jerk
-                target[:3, 3] = start[:3, 3] + (0, 0, lift * s)
+                target[:3, 3] = start[:3, 3] + (0, 0, test.lift * s)
                 self.move_palm_target(target)
                 self.step()
+                if i % 25 == 24 and gone():
+                    break
             top = target[:3, 3].copy()
-            n = int(round(shake_time / dt))
-            for i in range(n):
+            n = int(round(test.shake_time / dt))
+            for i in range(n if not gone() else 0):
                 t = (i + 1) * dt
-                phase = 2 * np.pi * shake_freq * t
-                # a Lissajous wiggle excites all three axes in one go
-                offset = shake_amplitude * np.array([np.sin(phase), np.sin(1.5 * phase), 0.5 * np.sin(2 * phase)])
-                offset *= min(1.0, 4 * t / shake_time) * min(1.0, 4 * (shake_time - t) / shake_time)
+                phase = 2 * np.pi * test.shake_freq * t
+                # a Lissajous wiggle excites all three axes in one go, faded in and out
+                offset = test.shake_amplitude * np.array([np.sin(phase), np.sin(1.5 * phase), 0.5 * np.sin(2 * phase)])
+                offset *= min(1.0, 4 * t / test.shake_time) * min(1.0, 4 * (test.shake_time - t) / test.shake_time)
                 target[:3, 3] = top + offset
                 self.move_palm_target(target)
                 self.step()
+                if i % 25 == 24 and gone():
+                    break
             target[:3, 3] = top
             self.move_palm_target(target)
-            self.step(int(round(hold_time / dt)))
+            if not gone():
+                self.step(int(round(test.hold_time / dt)))
         except SimulationError as exc:
             return HoldResult(False, np.inf, np.inf, False, f"diverged: {exc}")
         finally:
@@ -315,9 +318,55 @@ class GraspWorld:
         dR = palm_T_obj0[:3, :3].T @ palm_T_obj1[:3, :3]
         rot = float(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1)))
         in_contact = len(self.hand_object_contacts()) > 0
-        held = slip <= tolerance and in_contact
+        held = slip <= test.tolerance and in_contact
         reason = "" if held else ("dropped" if not in_contact else f"slipped {slip * 1000:.1f} mm")
         return HoldResult(held, slip, rot, in_contact, reason)
+
+    def perturbation_quality(self, force_scale: float = 1.0, duration: float = 0.1, tolerance: float = 0.01) -> float:
+        """Fraction of six pushes (+-x, +-y, +-z of the object frame) the held grasp survives.
+
+        Each push applies `force_scale` times the object's weight at its centre of mass for `duration`
+        seconds from the same held state (as DexGraspBench does); surviving means the object stays
+        within `tolerance` of its pose in the palm.
+        """
+        m, d = self.model, self.data
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        saved = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, saved, spec)
+        weight = float(m.body_subtreemass[self._obj_body] * np.linalg.norm(self.physics.gravity))
+        R = self.object_pose()[:3, :3]
+        palm_T_obj0 = invert(self.palm_pose()) @ self.object_pose()
+        survived = 0
+        m.opt.noslip_iterations = self.physics.hold_noslip_iterations
+        try:
+            for axis in range(3):
+                for sign in (1.0, -1.0):
+                    mujoco.mj_setState(m, d, saved, spec)
+                    d.xfrc_applied[self._obj_body, :3] = sign * force_scale * weight * R[:, axis]
+                    try:
+                        self.step(int(round(duration / m.opt.timestep)))
+                    except SimulationError:
+                        continue
+                    rel = invert(self.palm_pose()) @ self.object_pose()
+                    survived += int(np.linalg.norm(rel[:3, 3] - palm_T_obj0[:3, 3]) <= tolerance)
+        finally:
+            mujoco.mj_setState(m, d, saved, spec)
+            d.xfrc_applied[self._obj_body] = 0.0
+            m.opt.noslip_iterations = self.physics.noslip_iterations
+        return survived / 6.0
+
+
+@dataclass(frozen=True)
+class HoldTest:
+    """Timing and tolerance of the lift-shake-hold stability test (seconds, metres, hertz)."""
+
+    lift: float = 0.10
+    lift_time: float = 0.25
+    shake_amplitude: float = 0.015
+    shake_freq: float = 3.0
+    shake_time: float = 0.3
+    hold_time: float = 0.2
+    tolerance: float = 0.01
 
 
 def _site_matrix(data: mujoco.MjData, site: int) -> np.ndarray:

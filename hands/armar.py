@@ -69,6 +69,7 @@ def build() -> HandSpec:
         kp=2.5,
         force_limit=0.7,
         five_fingered=True,
+        wrap_offset=0.032,
         finger_names=("thumb", *FINGERS),
     )
     power_open = {"thumb_root": 0.1, "thumb_proximal": 0.0, "thumb_distal": 0.0}

@@ -66,6 +66,7 @@ def build() -> HandSpec:
         kp=2.0,
         force_limit=0.6,
         five_fingered=True,
+        wrap_offset=0.03,
         finger_names=("thumb", *FINGERS),
     )
     flex = ("proximal", "middle", "distal")

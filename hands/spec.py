@@ -100,6 +100,9 @@ class HandSpec:
     armature: float = 2e-3
     five_fingered: bool = True
     finger_names: tuple[str, ...] = field(default=())
+    # Five-fingered hands wrap a part best with the palm centre beside it: the planner may shift its
+    # target by this much along -x of the palm (towards the wrist) so the fingers reach across the part.
+    wrap_offset: float = 0.0
 
     # ---- joints -------------------------------------------------------------------------
     @property

@@ -327,6 +327,8 @@ def test_bad_evidence_raises_typed_errors() -> None:
         BatchPosterior(bn, names[0], ["nope"])
     with pytest.raises(InvalidInputError, match="also be observed"):
         BatchPosterior(bn, a, [a])
+    with pytest.raises(InvalidInputError, match="row by row"):
+        BatchPosterior(bn, names[0], [names[-1]], max_factor_size=1)  # some variable must be summed out
     bp = BatchPosterior(bn, names[1], [a])
     with pytest.raises(UnknownNameError, match="state of"):
         bp({a: np.array([0, k])})

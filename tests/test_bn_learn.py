@@ -210,9 +210,11 @@ def test_same_cpdag_as_pgmpy_hill_climbing_from_the_same_start() -> None:
     start = DiscreteBayesianNetwork()
     start.add_nodes_from(names)
     start.add_edges_from((names[u], names[v]) for u, v in chow_liu_arcs(df.to_numpy(), cards, 0))
-    dag = HillClimbSearch(df.astype(str)).estimate(
-        scoring_method="bic-d", start_dag=start, show_progress=False
-    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)  # pgmpy 1.1 deprecates this import path
+        dag = HillClimbSearch(df.astype(str)).estimate(
+            scoring_method="bic-d", start_dag=start, show_progress=False
+        )
     theirs = gum.BayesNet(ours)
     for a, b in list(theirs.arcs()):
         theirs.eraseArc(a, b)

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from taskgrasp_skill.envs.grasp_world import GraspWorld
+from taskgrasp_skill.envs.grasp_world import GraspWorld, HoldTest
 from taskgrasp_skill.envs.objects import OBJECT_CLASSES, make_object
 from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS
 from taskgrasp_skill.envs.scripted import reference_grasp
@@ -43,7 +43,7 @@ def test_lift_shake_hold(hand, cls):
     _grasp(world)
     before = _palm_T_object(world)
     z_before = world.data.xpos[world.model.body("object").id][2]
-    result = world.lift_shake_hold(lift=0.10)
+    result = world.lift_shake_hold(HoldTest(lift=0.10))
     after = _palm_T_object(world)
     z_after = world.data.xpos[world.model.body("object").id][2]
     assert z_after - z_before == pytest.approx(0.10, abs=0.01)  # it really went up with the hand

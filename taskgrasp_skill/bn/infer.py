@@ -18,7 +18,7 @@ Single queries go through pyAgrum's LazyPropagation (junction tree, eq. 3 factor
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 
 import numpy as np
 import pyagrum as gum
@@ -73,7 +73,7 @@ def _cards(bn: gum.BayesNet) -> dict[str, int]:
     return {bn.variable(i).name(): bn.variable(i).domainSize() for i in bn.nodes()}
 
 
-def _check_variable(bn_names: Sequence[str], name: object) -> str:
+def _check_variable(bn_names: Collection[str], name: object) -> str:
     """Raise UnknownNameError unless `name` is a variable of the network."""
     if name not in bn_names:
         raise UnknownNameError("variable", name, bn_names)
@@ -316,14 +316,11 @@ class BatchPosterior:
         factors = [_cpt_factor(bn, n) for n in sorted(relevant)]
         hidden = relevant - set(observed) - {target}
         while hidden:  # greedy min-size elimination order
-            def size(v: str) -> int:
-                scope = {m for f in factors if v in f.names for m in f.names} - {v}
-                return int(np.prod([self.cards[m] for m in scope], dtype=np.float64))
-
-            var = min(sorted(hidden), key=size)
-            if size(var) > max_factor_size:
+            sizes = {v: self._scope_size(factors, v) for v in sorted(hidden)}
+            var = min(sizes, key=sizes.get)
+            if sizes[var] > max_factor_size:
                 raise InvalidInputError(
-                    f"eliminating {var!r} needs a factor of {size(var)} entries (> {max_factor_size}); "
+                    f"eliminating {var!r} needs a factor of {sizes[var]:.0f} entries (> {max_factor_size}); "
                     "use Inference row by row for this evidence pattern"
                 )
             involved = [f for f in factors if var in f.names]
@@ -339,6 +336,11 @@ class BatchPosterior:
                 f.table = f.table / top
         self._factors = [f for f in factors if f.names]
         self._plans: dict[frozenset[str], list[tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]]] = {}
+
+    def _scope_size(self, factors: Sequence[_Factor], var: str) -> float:
+        """Entries of the factor that eliminating `var` would create."""
+        scope = {m for f in factors if var in f.names for m in f.names} - {var}
+        return float(np.prod([self.cards[m] for m in scope], dtype=np.float64))
 
     def _plan(self, soft: frozenset[str]) -> list[tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]]:
         """Factors that matter when `soft` (soft or unobserved) variables are summed per row.

@@ -1,0 +1,103 @@
+"""The feature schema of the paper's Fig. 9: one list of names, kinds and dimensions used everywhere.
+
+O (object), A (action), C (constraint) features of one object-grasp configuration, in the object frame:
+
+- `obcl`  O  discrete  object class: bottle, mug, hammer, sedan.
+- `size`  O  3   bounding-box dimensions (x, y, z) in metres.
+- `conv`  O  1   box-decomposition volume / bounding-box volume.
+- `ecce`  O  1   smallest / largest bounding-box dimension.
+- `dir`   A  4   palm orientation as a wxyz quaternion in the object frame, sign-canonical (w >= 0; if
+                 w == 0 the first non-zero component is positive), so q and -q map to one point.
+- `npos`  A  3   the position the grasp is triggered from (the palm-frame origin when the fingers start
+                 to close, after the approach and back-off) projected on the unit sphere around the
+                 object's bounding-box centre: a unit vector.
+- `radius` A 1   distance from the palm-frame origin to the object centre in the final configuration.
+- `fcon`  A  20 / 11 / 7  the hand's independent finger joint angles in the final configuration (radians).
+- `fvol`  C  1   free volume: the fraction of the object's volume (sampled uniformly in its box
+                 decomposition) farther than FVOL_RADIUS from every hand-object contact point.
+- `coc`   C  3   centre of the contact points in the object frame (metres).
+- `gbvl`  C  1   grasped part volume: the summed volume of the semantic parts in contact / object volume.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from taskgrasp_skill.envs.objects import OBJECT_CLASSES
+from taskgrasp_skill.exceptions import DimensionError, NonFiniteError, check_name
+
+TASKS = ("handover", "pouring", "tool_use", "dish_washing", "playing")
+FVOL_RADIUS = 0.03  # metres: the neighbourhood a contact covers (about a finger pad plus its phalanx)
+
+
+@dataclass(frozen=True)
+class Feature:
+    """One Fig. 9 feature: its group (O, A or C), dimension (0 = discrete) and meaning."""
+
+    name: str
+    group: str
+    dim: int
+    description: str
+
+    @property
+    def discrete(self) -> bool:
+        """True for the categorical features (obcl)."""
+        return self.dim == 0
+
+
+def features_for(dof: int) -> tuple[Feature, ...]:
+    """The Fig. 9 features for a hand with `dof` independent finger joints."""
+    return (
+        Feature("obcl", "O", 0, "object class"),
+        Feature("size", "O", 3, "bounding-box dimensions"),
+        Feature("conv", "O", 1, "convexity: decomposition volume / bounding-box volume"),
+        Feature("ecce", "O", 1, "eccentricity: min / max dimension"),
+        Feature("dir", "A", 4, "palm orientation quaternion (wxyz, w >= 0) in the object frame"),
+        Feature("npos", "A", 3, "grasp trigger position projected on the unit sphere"),
+        Feature("radius", "A", 1, "palm to object centre distance, final configuration"),
+        Feature("fcon", "A", dof, "finger joint configuration"),
+        Feature("fvol", "C", 1, "free volume fraction"),
+        Feature("coc", "C", 3, "centre of contacts in the object frame"),
+        Feature("gbvl", "C", 1, "grasped part volume / object volume"),
+    )
+
+
+FEATURE_NAMES = tuple(f.name for f in features_for(1))
+CONSTRAINT_FEATURES = tuple(f.name for f in features_for(1) if f.group == "C")
+
+
+def feature(name: str, dof: int) -> Feature:
+    """The feature called `name` for a hand with `dof` joints."""
+    check_name("feature", name, FEATURE_NAMES)
+    return next(f for f in features_for(dof) if f.name == name)
+
+
+def canonical_quaternion(q: np.ndarray) -> np.ndarray:
+    """The sign-canonical unit quaternion (w >= 0; ties broken by the first non-zero component)."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    lead = np.where(np.abs(q[..., :1]) > 1e-12, q[..., :1], q[..., 1:2])
+    lead = np.where(np.abs(lead) > 1e-12, lead, q[..., 2:3])
+    return np.where(lead < 0, -q, q)
+
+
+def validate_row(values: dict[str, object], dof: int) -> dict[str, object]:
+    """Check one grasp's features: every name present, right sizes, finite numbers, a known class."""
+    out: dict[str, object] = {}
+    for f in features_for(dof):
+        if f.name not in values:
+            raise DimensionError(f"feature {f.name!r} is missing")
+        v = values[f.name]
+        if f.discrete:
+            check_name("object class", v, OBJECT_CLASSES)
+            out[f.name] = v
+            continue
+        arr = np.atleast_1d(np.asarray(v, dtype=float))
+        if arr.shape != (f.dim,):
+            raise DimensionError(f"feature {f.name!r} must have {f.dim} values; got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise NonFiniteError(f"feature {f.name!r} holds NaN or infinite values")
+        out[f.name] = arr
+    return out
