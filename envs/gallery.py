@@ -62,7 +62,7 @@ def grasp_image(hand: str, object_class: str, seed: int = 0) -> np.ndarray:
     g = reference_grasp(world.hand, obj)
     pre = world.hand.preshape(g.preshape)
     world.approach(g.world_T_palm_start, np.asarray(pre.open))
-    world.grasp(np.asarray(pre.closed))
+    world.grasp(np.asarray(pre.closed), advance=world.palm_gap())
     world.lift_shake_hold()
     centre = tuple(world.object_pose()[:3, 3])
     return render(world.model, world.data, centre, 0.55, azimuth=150.0, elevation=-22.0, width=W, height=H)

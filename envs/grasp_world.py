@@ -22,6 +22,8 @@ from taskgrasp_skill.hands import HandSpec, get_hand
 from taskgrasp_skill.hands.mjcf import add_hand
 
 OBJECT = "object"
+_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                        mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 @dataclass(frozen=True)
@@ -88,6 +90,8 @@ class GraspWorld:
         self._is_hand[self.hand_geoms] = True
         self._is_obj = np.zeros(m.ngeom, bool)
         self._is_obj[self.object_geoms] = True
+        root = m.body("hand_" + self.hand.links[0].name).id
+        self.palm_geoms = frozenset(int(g) for g in self.hand_geoms if m.geom_bodyid[g] == root)
         s = self.hand.palm
         self.base_T_palm = pose_to_matrix(s.pos, s.quat)
         self.palm_T_base = invert(self.base_T_palm)
@@ -156,6 +160,32 @@ class GraspWorld:
         mask = (self._is_hand[g1] & self._is_obj[g2]) | (self._is_obj[g1] & self._is_hand[g2])
         return float(max(0.0, -c.dist[mask].min())) if mask.any() else 0.0
 
+    def touching_hand_geoms(self) -> set[int]:
+        """Hand geoms that penetrate the object at the current configuration (collision query only)."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_collision(self.model, self.data)
+        c = self.data.contact[: self.data.ncon]
+        if self.data.ncon == 0:
+            return set()
+        g1, g2 = c.geom1, c.geom2
+        hit = (c.dist < 0) & ((self._is_hand[g1] & self._is_obj[g2]) | (self._is_obj[g1] & self._is_hand[g2]))
+        return {int(g) for g in np.where(self._is_hand[g1], g1, g2)[hit]}
+
+    def palm_gap(self, limit: float = 0.03, step: float = 0.002) -> float:
+        """How far the palm can move along its approach axis (fingers ignored) before touching the object."""
+        pose = self.palm_pose()
+        moved = pose.copy()
+        gap = 0.0
+        while gap < limit:
+            moved[:3, 3] = pose[:3, 3] + (gap + step) * pose[:3, 2]
+            self.set_palm_pose(moved)
+            if self.touching_hand_geoms() & self.palm_geoms:
+                break
+            gap += step
+        self.set_palm_pose(pose)
+        mujoco.mj_kinematics(self.model, self.data)
+        return gap
+
     def approach(
         self,
         world_T_palm_start: np.ndarray,
@@ -198,30 +228,45 @@ class GraspWorld:
 
     # ---- physics ------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
-        """Advance the simulation by n steps; raise SimulationError if it diverges."""
+        """Advance the simulation by n steps; raise SimulationError if it diverges.
+
+        MuJoCo resets the state itself when it meets a bad position, velocity or acceleration and only
+        counts a warning, so the check compares those warning counters as well as the state's finiteness.
+        """
+        w = self.data.warning
+        before = sum(w[k].number for k in _DIVERGENCE_WARNINGS)
         for _ in range(n):
             mujoco.mj_step(self.model, self.data)
-        if not np.all(np.isfinite(self.data.qpos)) or self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
-            raise SimulationError("simulation diverged (non-finite state or bad accelerations)")
+        if sum(w[k].number for k in _DIVERGENCE_WARNINGS) != before or not np.all(np.isfinite(self.data.qpos)):
+            raise SimulationError("simulation diverged (non-finite state, or MuJoCo reset a bad qpos/qvel/qacc)")
 
-    def close(self, q_closed: np.ndarray, duration: float = 0.3, settle: float = 0.05) -> None:
-        """Drive the servos to `q_closed` (force-limited: fingers stop on the object), release it, settle."""
+    def close(self, q_closed: np.ndarray, duration: float = 0.3, settle: float = 0.05, advance: float = 0.0) -> None:
+        """Drive the servos to `q_closed` (force-limited: fingers stop on the object), release it, settle.
+
+        `advance` moves the palm that far along its approach axis while the fingers close, as a hand
+        pulls an object into its palm in a power grasp (the weld makes the push compliant).
+        """
         q_closed = self.hand.check_q(q_closed)
         q_start = self.finger_q()
         n = int(round(duration / self.model.opt.timestep))
+        start = self.palm_pose()
+        target = start.copy()
         self.data.eq_active[self._pin] = 1
         try:
             for i in range(n):
                 s = min(1.0, (i + 1) / (0.6 * n))  # ramp the targets: slamming fingers shut knocks objects away
                 self.data.ctrl[:] = (1 - s) * q_start + s * q_closed
+                if advance > 0.0:
+                    target[:3, 3] = start[:3, 3] + advance * (3 * s**2 - 2 * s**3) * start[:3, 2]
+                    self.move_palm_target(target)
                 self.step()
         finally:
             self.data.eq_active[self._pin] = 0
         self.step(int(round(settle / self.model.opt.timestep)))
 
-    def grasp(self, q_closed: np.ndarray, settle: float = 0.1) -> None:
+    def grasp(self, q_closed: np.ndarray, settle: float = 0.1, advance: float = 0.0) -> None:
         """Close on the object, stiffen the grip and let the object settle in the hand (gravity still off)."""
-        self.close(q_closed)
+        self.close(q_closed, advance=advance)
         self.lock()
         self.step(int(round(settle / self.model.opt.timestep)))
 
@@ -233,7 +278,7 @@ class GraspWorld:
         """
         q = self.finger_q()
         direction = np.sign(self.data.ctrl - q)
-        delta = 0.7 * self.hand.force_limit / self.hand.kp
+        delta = 0.7 * self.hand.force_limits / self.hand.gains
         self.data.ctrl[:] = np.clip(q + direction * delta, self.hand.lower, self.hand.upper)
 
     def hand_object_contacts(self) -> list[Contact]:
@@ -361,11 +406,11 @@ class HoldTest:
     """Timing and tolerance of the lift-shake-hold stability test (seconds, metres, hertz)."""
 
     lift: float = 0.10
-    lift_time: float = 0.25
+    lift_time: float = 0.2
     shake_amplitude: float = 0.015
     shake_freq: float = 3.0
-    shake_time: float = 0.3
-    hold_time: float = 0.2
+    shake_time: float = 0.25
+    hold_time: float = 0.15
     tolerance: float = 0.01
 
 

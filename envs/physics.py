@@ -33,7 +33,7 @@ class PhysicsSettings:
     solver: str = "Newton"
     iterations: int = 100
     noslip_iterations: int = 0  # switched to `hold_noslip_iterations` while an object is held
-    hold_noslip_iterations: int = 5
+    hold_noslip_iterations: int = 0  # 5 cuts creep to 0.02 mm / 3 s but costs ~50% per step: off by default
     condim: int = 4
     friction: tuple[float, float, float] = (1.0, 0.01, 1e-4)
     solref: tuple[float, float] = (0.005, 1.0)

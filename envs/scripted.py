@@ -23,6 +23,10 @@ class ScriptedGrasp:
     preshape: str
 
 
+# Preshape per (hand, class) where the default one is marginal (found by sweeping object seeds 0-7).
+PRESHAPE_OVERRIDES = {("human", "sedan"): "wrap"}
+
+
 def _part_centre(obj: ObjectInstance, part: str) -> np.ndarray:
     return np.mean([p.pos for p in obj.primitives if p.part == part], axis=0)
 
@@ -49,4 +53,5 @@ def reference_grasp(hand: HandSpec, obj: ObjectInstance, start_distance: float =
     T = np.eye(4)
     T[:3, :3] = look_frame(np.asarray(approach), np.asarray(x_hint))
     T[:3, 3] = target - start_distance * np.asarray(approach)
-    return ScriptedGrasp(T, "power" if five else "parallel")
+    default = "power" if five else "parallel"
+    return ScriptedGrasp(T, PRESHAPE_OVERRIDES.get((hand.name, obj.object_class), default))

@@ -2,20 +2,25 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+# MuJoCo's own conversions: these run inside every simulation step of a trial, where scipy's
+# Rotation (with its input validation) cost as much as the physics step itself.
 
 
 def quat_wxyz_to_matrix(q) -> np.ndarray:
-    """3x3 rotation of a wxyz quaternion."""
-    w, x, y, z = q
-    return Rotation.from_quat([x, y, z, w]).as_matrix()
+    """3x3 rotation of a wxyz quaternion (normalised first)."""
+    q = np.asarray(q, dtype=np.float64)
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, q / np.linalg.norm(q))
+    return out.reshape(3, 3)
 
 
 def matrix_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
     """wxyz quaternion of a rotation matrix, with w >= 0."""
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
-    q = np.array([w, x, y, z])
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
     return q if q[0] >= 0 else -q
 
 

@@ -76,10 +76,7 @@ def build() -> HandSpec:
     power_open |= {f"{f}_{p}": 0.1 for f in FINGERS for p in ("proximal", "middle")}
     power_closed = {"thumb_root": 1.35, "thumb_proximal": 1.1, "thumb_distal": 1.2}
     power_closed |= {f"{f}_{p}": 1.57 for f in FINGERS for p in ("proximal", "middle")}
-    pinch_open = {"thumb_root": 1.45, "thumb_proximal": 0.1, "thumb_distal": 0.0}
-    pinch_open |= {f"{f}_{p}": 0.2 for f in ("index", "middle") for p in ("proximal", "middle")}
-    pinch_open |= {f"{f}_{p}": 1.3 for f in ("ring", "pinky") for p in ("proximal", "middle")}
-    pinch_closed = {"thumb_root": 1.5, "thumb_proximal": 0.9, "thumb_distal": 0.8}
-    pinch_closed |= {f"{f}_{p}": v for f in ("index", "middle") for p, v in zip(("proximal", "middle"), (1.2, 0.9))}
-    pinch_closed |= {f"{f}_{p}": 1.5 for f in ("ring", "pinky") for p in ("proximal", "middle")}
-    return finish(spec, [("power", power_open, power_closed), ("pinch", pinch_open, pinch_closed)])
+    # A second power grasp with the thumb already half opposed (see the human hand).
+    wrap_open = power_open | {"thumb_root": 0.7, "thumb_proximal": 0.0, "thumb_distal": 0.0}
+    wrap_closed = power_closed | {"thumb_root": 1.4, "thumb_proximal": 1.1, "thumb_distal": 1.2}
+    return finish(spec, [("power", power_open, power_closed), ("wrap", wrap_open, wrap_closed)])

@@ -74,10 +74,8 @@ def build() -> HandSpec:
     power_open |= {f"{f}_{p}": 0.1 for f in FINGERS for p in flex}
     power_closed = {"thumb_root": 1.35, "thumb_metacarpal": 0.8, "thumb_proximal": 0.8, "thumb_distal": 0.9}
     power_closed |= {f"{f}_{p}": v for f in FINGERS for p, v in zip(flex, (1.6, 1.75, 1.3))}
-    pinch_open = {"thumb_root": 1.45, "thumb_metacarpal": 0.1, "thumb_proximal": 0.1, "thumb_distal": 0.0}
-    pinch_open |= {f"{f}_{p}": 0.2 for f in ("index", "middle") for p in flex}
-    pinch_open |= {f"{f}_{p}": 1.3 for f in ("ring", "little") for p in flex}
-    pinch_closed = {"thumb_root": 1.5, "thumb_metacarpal": 0.7, "thumb_proximal": 0.6, "thumb_distal": 0.5}
-    pinch_closed |= {f"{f}_{p}": v for f in ("index", "middle") for p, v in zip(flex, (1.2, 1.0, 0.6))}
-    pinch_closed |= {f"{f}_{p}": 1.5 for f in ("ring", "little") for p in flex}
-    return finish(spec, [("power", power_open, power_closed), ("pinch", pinch_open, pinch_closed)])
+    # A second power grasp with the thumb already half opposed: it closes around the part from the
+    # side where "power" sweeps the thumb in from the palm plane.
+    wrap_open = power_open | {"thumb_root": 0.7, "thumb_metacarpal": -0.3, "thumb_proximal": 0.0, "thumb_distal": 0.0}
+    wrap_closed = power_closed | {"thumb_root": 1.4, "thumb_metacarpal": 0.9, "thumb_proximal": 0.8, "thumb_distal": 0.9}
+    return finish(spec, [("power", power_open, power_closed), ("wrap", wrap_open, wrap_closed)])

@@ -46,6 +46,7 @@ def hand_body(
             j = link.joint
             ET.SubElement(body, "joint", name=prefix + j.name, type="hinge", axis=_fmt(j.axis),
                           range=_fmt(ranges[j.name]), limited="true", damping=f"{spec.damping}",
+                          solreflimit="0.004 1",  # stiff limits: contact loads must not bend joints past them
                           armature=f"{spec.armature}")
         for g in link.geoms:
             body.append(_geom_element(g, prefix, physics))
@@ -64,9 +65,9 @@ def hand_body(
 def hand_actuators(spec: HandSpec, prefix: str = "") -> ET.Element:
     """Force-limited position servos on the independent joints (the closing synergy drives them)."""
     act = ET.Element("actuator")
-    for j in spec.independent_joints:
-        ET.SubElement(act, "position", name=f"{prefix}{j.name}_servo", joint=prefix + j.name, kp=f"{spec.kp}",
-                      ctrlrange=_fmt(j.range), forcerange=_fmt((-spec.force_limit, spec.force_limit)))
+    for j, kp, limit in zip(spec.independent_joints, spec.gains, spec.force_limits):
+        ET.SubElement(act, "position", name=f"{prefix}{j.name}_servo", joint=prefix + j.name, kp=f"{kp:.6g}",
+                      ctrlrange=_fmt(j.range), forcerange=_fmt((-limit, limit)))
     return act
 
 

@@ -10,6 +10,7 @@ Quaternions are wxyz (MuJoCo order) everywhere in this package unless a name say
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -103,42 +104,65 @@ class HandSpec:
     # Five-fingered hands wrap a part best with the palm centre beside it: the planner may shift its
     # target by this much along -x of the palm (towards the wrist) so the fingers reach across the part.
     wrap_offset: float = 0.0
+    # Joint-name prefix -> factor on kp and force_limit: a human thumb is far stronger than one finger joint,
+    # and a thumb no stronger than a finger is pushed aside by the four fingers it has to oppose.
+    strength: tuple[tuple[str, float], ...] = ()
 
     # ---- joints -------------------------------------------------------------------------
-    @property
+    @cached_property
     def joints(self) -> tuple[Joint, ...]:
         """Every joint in tree order (independent and coupled)."""
         return tuple(link.joint for link in self.links if link.joint is not None)
 
-    @property
+    @cached_property
     def joint_names(self) -> tuple[str, ...]:
         """Names of every joint in tree order."""
         return tuple(j.name for j in self.joints)
 
-    @property
+    @cached_property
     def coupled_names(self) -> frozenset[str]:
         """Names of the joints driven by a coupling."""
         return frozenset(c.joint for c in self.couplings)
 
-    @property
+    @cached_property
     def independent_joints(self) -> tuple[Joint, ...]:
         """The actuated joints: the hand's DoF and the columns of the `fcon` feature."""
         return tuple(j for j in self.joints if j.name not in self.coupled_names)
 
-    @property
+    @cached_property
     def dof(self) -> int:
         """Number of independent finger joints."""
         return len(self.independent_joints)
 
-    @property
+    @cached_property
     def lower(self) -> np.ndarray:
         """Lower limits of the independent joints."""
         return np.array([j.range[0] for j in self.independent_joints])
 
-    @property
+    @cached_property
     def upper(self) -> np.ndarray:
         """Upper limits of the independent joints."""
         return np.array([j.range[1] for j in self.independent_joints])
+
+    @cached_property
+    def strength_factors(self) -> np.ndarray:
+        """Per independent joint, the factor on `kp` and `force_limit` (1 unless `strength` says otherwise)."""
+        out = np.ones(self.dof)
+        for i, j in enumerate(self.independent_joints):
+            for prefix, factor in self.strength:
+                if j.name.startswith(prefix):
+                    out[i] = factor
+        return out
+
+    @cached_property
+    def gains(self) -> np.ndarray:
+        """Servo gain of each independent joint (N m / rad)."""
+        return self.kp * self.strength_factors
+
+    @cached_property
+    def force_limits(self) -> np.ndarray:
+        """Servo torque limit of each independent joint (N m)."""
+        return self.force_limit * self.strength_factors
 
     def link(self, name: str) -> Link:
         """The link called `name`."""

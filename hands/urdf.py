@@ -93,7 +93,7 @@ def hand_urdf(spec: HandSpec) -> str:
             continue
         ET.SubElement(joint, "axis", xyz=_fmt(np.asarray(j.axis) / np.linalg.norm(j.axis)))
         lo, hi = coupled_range(mimic[j.name], by_joint[mimic[j.name].source]) if j.name in mimic else j.range
-        ET.SubElement(joint, "limit", lower=f"{lo:.12g}", upper=f"{hi:.12g}", effort=f"{spec.force_limit}",
+        ET.SubElement(joint, "limit", lower=f"{lo:.12g}", upper=f"{hi:.12g}", effort=f"{spec.force_limits.max():.6g}",
                       velocity="5")
         if j.name in mimic:
             c = mimic[j.name]

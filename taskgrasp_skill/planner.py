@@ -30,6 +30,7 @@ class GraspHypothesis:
     preshape: str
     offset: float = 0.0  # shift of the aim point along -x of the palm (see HandSpec.wrap_offset)
     source: str = "face"  # "face" (box face) or "sphere"
+    weight: float = 1.0  # sampling weight (the planner's weights sum to one)
 
     def start_pose(self, start_distance: float) -> np.ndarray:
         """object_T_palm at the start of the approach, `start_distance` back along the approach line."""
@@ -42,8 +43,9 @@ class GraspHypothesis:
 
     def to_dict(self) -> dict:
         """Plain-data form stored with each grasp."""
-        return {"approach": list(self.approach), "target": list(self.target), "x_axis": list(self.x_axis),
-                "preshape": self.preshape, "offset": self.offset, "source": self.source}
+        return {"approach": [float(v) for v in self.approach], "target": [float(v) for v in self.target],
+                "x_axis": [float(v) for v in self.x_axis], "preshape": self.preshape, "offset": float(self.offset),
+                "source": self.source}
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:
@@ -63,11 +65,19 @@ def start_distance(obj: ObjectInstance) -> float:
 def plan_grasps(
     hand: HandSpec, obj: ObjectInstance, n_sphere: int = 64, seed: int = 0, offsets: bool = True
 ) -> list[GraspHypothesis]:
-    """Every grasp hypothesis for `hand` on `obj`: box faces x edge-aligned rolls, and sphere directions."""
+    """Every grasp hypothesis for `hand` on `obj`: box faces x edge-aligned rolls, and sphere directions.
+
+    Weights: half the probability mass goes to face hypotheses in proportion to their box's volume (a
+    hand grasps the body of a car far more often than a wheel), half to the sphere hypotheses evenly.
+    """
     rng = np.random.default_rng(seed)
     shifts = sorted({0.0, hand.wrap_offset}) if offsets else [0.0]
     out: list[GraspHypothesis] = []
+    total = sum(b.volume for b in obj.boxes)
+    per_box = 6 * 2 * 2 * len(hand.preshapes) * len(shifts)
+    per_dir = len(hand.preshapes) * len(shifts)
     for box in obj.boxes:
+        w_face = 0.5 * box.volume / total / per_box
         R = box.rotation()
         for axis in range(3):
             for sign in (1.0, -1.0):
@@ -78,12 +88,14 @@ def plan_grasps(
                         for pre in hand.preshapes:
                             for shift in shifts:
                                 out.append(GraspHypothesis(tuple(-normal), tuple(face_centre),
-                                                           tuple(edge_sign * R[:, edge]), pre.name, shift, "face"))
+                                                           tuple(edge_sign * R[:, edge]), pre.name, shift, "face",
+                                                           w_face))
     for d in fibonacci_sphere(n_sphere):
         angle = rng.uniform(0.0, 2.0 * np.pi)
         frame = look_frame(-d, np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0]))
         x = np.cos(angle) * frame[:, 0] + np.sin(angle) * frame[:, 1]
         for pre in hand.preshapes:
             for shift in shifts:
-                out.append(GraspHypothesis(tuple(-d), (0.0, 0.0, 0.0), tuple(x), pre.name, shift, "sphere"))
+                out.append(GraspHypothesis(tuple(-d), (0.0, 0.0, 0.0), tuple(x), pre.name, shift, "sphere",
+                                           0.5 / (n_sphere * per_dir)))
     return out

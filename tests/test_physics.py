@@ -33,13 +33,14 @@ def _grasp(world: GraspWorld) -> None:
     g = reference_grasp(world.hand, world.obj)
     pre = world.hand.preshape(g.preshape)
     assert world.approach(g.world_T_palm_start, np.asarray(pre.open)) is not None
-    world.grasp(np.asarray(pre.closed))
+    world.grasp(np.asarray(pre.closed), advance=world.palm_gap())
 
 
 @pytest.mark.parametrize("hand", HAND_NAMES)
 @pytest.mark.parametrize("cls", OBJECT_CLASSES)
-def test_lift_shake_hold(hand, cls):
-    world = GraspWorld(hand, make_object(cls, seed=11))
+@pytest.mark.parametrize("seed", [11, 12])
+def test_lift_shake_hold(hand, cls, seed):
+    world = GraspWorld(hand, make_object(cls, seed=seed))
     _grasp(world)
     before = _palm_T_object(world)
     z_before = world.data.xpos[world.model.body("object").id][2]

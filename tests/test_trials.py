@@ -1,0 +1,80 @@
+"""Grasp hypotheses and trials: geometry of the plan, reproducibility, features against their definitions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from taskgrasp_skill.envs.grasp_world import GraspWorld
+from taskgrasp_skill.envs.objects import make_object
+from taskgrasp_skill.exceptions import SimulationError
+from taskgrasp_skill.features import features_for
+from taskgrasp_skill.hands import get_hand
+from taskgrasp_skill.planner import plan_grasps, start_distance
+from taskgrasp_skill.trials import TrialConfig, TrialRunner, run_trials
+
+
+@pytest.mark.parametrize("hand", ["human", "sdh"])
+def test_plan_geometry(hand):
+    spec, obj = get_hand(hand), make_object("mug", 3)
+    plan = plan_grasps(spec, obj, n_sphere=32)
+    assert sum(h.weight for h in plan) == pytest.approx(1.0)
+    assert {h.preshape for h in plan} == {p.name for p in spec.preshapes}
+    for h in plan[:: max(1, len(plan) // 60)]:
+        a, x = np.asarray(h.approach), np.asarray(h.x_axis)
+        assert np.linalg.norm(a) == pytest.approx(1.0) and abs(a @ x) < 1e-9
+        T = h.start_pose(start_distance(obj))
+        np.testing.assert_allclose(T[:3, 2], a, atol=1e-12)  # the palm's +z is the approach
+        # the start pose keeps the whole hand clear of the object
+        assert np.linalg.norm(T[:3, 3]) > 0.5 * np.linalg.norm(obj.size)
+    sphere = np.array([h.approach for h in plan if h.source == "sphere"])
+    assert np.abs(sphere.mean(axis=0)).max() < 0.1  # approach directions cover the sphere evenly
+
+
+def test_trials_are_reproducible_and_features_match_their_definitions():
+    a = run_trials("sdh", range(10, 22))
+    b = run_trials("sdh", [15, 10, 21])  # any order, any subset: same index, same record
+    by_id = {r.trial: r for r in a}
+    for r in b:
+        assert r.status == by_id[r.trial].status
+        if r.features is not None:
+            for k, v in r.features.items():
+                np.testing.assert_array_equal(v, by_id[r.trial].features[k])
+    grasped = [r for r in a if r.features is not None]
+    assert grasped, "no trial formed a grasp"
+    spec = get_hand("sdh")
+    for r in grasped:
+        f = r.features
+        assert {x.name for x in features_for(spec.dof)} == set(f)
+        trigger = r.object_T_palm_trigger[:3, 3]
+        np.testing.assert_allclose(f["npos"], trigger / np.linalg.norm(trigger))
+        assert f["radius"][0] == pytest.approx(np.linalg.norm(r.object_T_palm[:3, 3]))
+        assert np.all(f["fcon"] >= spec.lower - 1e-6) and np.all(f["fcon"] <= spec.upper + 1e-6)
+        np.testing.assert_allclose(f["coc"], np.mean([c.pos for c in r.contacts], axis=0))
+        assert 0.0 <= f["fvol"][0] <= 1.0 and 0.0 < f["gbvl"][0] <= 1.0
+        q = f["dir"]
+        assert np.linalg.norm(q) == pytest.approx(1.0) and q[0] >= 0
+    stable = [r for r in a if r.stable]
+    assert stable and all(0.0 <= r.quality <= 1.0 for r in stable)
+    assert all(r.slip <= TrialConfig().hold.tolerance for r in stable)
+
+
+def test_a_diverging_simulation_is_caught():
+    world = GraspWorld("sdh", make_object("bottle", 0))
+    world.data.qpos[0] = np.nan
+    with pytest.raises(SimulationError):
+        world.step()
+
+
+def test_diverged_trials_are_recorded_not_raised(monkeypatch):
+    runner = TrialRunner("sdh")
+    runner.hypothesis(0)
+
+    def boom(*args, **kwargs):
+        raise SimulationError("injected")
+
+    monkeypatch.setattr(runner.world, "grasp", boom)
+    rec = next(runner.run(t) for t in range(25) if runner.run(t).status != "missed" or True)
+    assert rec.status in ("diverged", "missed", "unstable")
+    recs = [runner.run(t) for t in range(25)]
+    assert any(r.status == "diverged" and "injected" in r.reason for r in recs)
