@@ -84,7 +84,7 @@ class PhysicsSettings:
         model.geom_condim[ids] = self.condim
         model.geom_friction[ids] = self.friction
         model.geom_solref[ids] = self.solref
-        model.geom_solimp[ids] = self.solimp
+        model.geom_solimp[ids, :3] = self.solimp  # the two trailing entries (midpoint, power) keep defaults
 
 
 DEFAULT_PHYSICS = PhysicsSettings()

@@ -133,7 +133,7 @@ def handover(g: GraspView) -> tuple[bool, float]:
 def pouring(g: GraspView) -> tuple[bool, float]:
     """A bottle or mug whose opening is neither covered nor blocked from above."""
     if g.object_class not in ("bottle", "mug"):
-        return False, -1.0
+        return False, -np.inf  # the class cannot afford the task: no tutor hesitates
     clearance = _opening_clearance(g)
     return clearance >= 0.0, clearance / 0.02
 
@@ -141,7 +141,7 @@ def pouring(g: GraspView) -> tuple[bool, float]:
 def tool_use(g: GraspView) -> tuple[bool, float]:
     """A hammer held by the handle, away from the head."""
     if g.object_class != "hammer":
-        return False, -1.0
+        return False, -np.inf  # the class cannot afford the task: no tutor hesitates
     if any(p.startswith("head") for p in g.contact_parts):
         return False, -0.5
     head_start = min(p.pos[0] - p.size[0] for p in g.obj.primitives if p.part.startswith("head"))
@@ -152,7 +152,7 @@ def tool_use(g: GraspView) -> tuple[bool, float]:
 def dish_washing(g: GraspView) -> tuple[bool, float]:
     """A bottle or mug held low with its opening free and enough surface left to scrub."""
     if g.object_class not in ("bottle", "mug"):
-        return False, -1.0
+        return False, -np.inf  # the class cannot afford the task: no tutor hesitates
     m_open = _opening_clearance(g) / 0.02
     m_low = -float(g.feature("coc")[2]) / (0.25 * g.obj.size[2])
     m_free = (float(g.feature("fvol")[0]) - WASHING_FVOL) / 0.05
@@ -163,7 +163,7 @@ def dish_washing(g: GraspView) -> tuple[bool, float]:
 def playing(g: GraspView) -> tuple[bool, float]:
     """A toy car held from the top, wheels free, thumb and index along the driving direction."""
     if g.object_class != "sedan":
-        return False, -1.0
+        return False, -np.inf  # the class cannot afford the task: no tutor hesitates
     if "wheel" in g.contact_parts:
         return False, -0.5
     margins = [(float(g.feature("npos")[2]) - 0.5) / 0.3]
@@ -175,6 +175,15 @@ def playing(g: GraspView) -> tuple[bool, float]:
     margin = min(margins)
     return margin >= 0.0, margin
 
+
+# The object classes whose instances can afford each task at all (by the rules above).
+AFFORDING_CLASSES = {
+    "handover": ("bottle", "mug", "hammer", "sedan"),
+    "pouring": ("bottle", "mug"),
+    "tool_use": ("hammer",),
+    "dish_washing": ("bottle", "mug"),
+    "playing": ("sedan",),
+}
 
 DEFAULT_RULES: dict[str, Rule] = {
     "handover": handover,

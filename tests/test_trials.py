@@ -59,7 +59,8 @@ def test_trials_are_reproducible_and_features_match_their_definitions():
     assert all(r.slip <= TrialConfig().hold.tolerance for r in stable)
 
 
-def test_a_diverging_simulation_is_caught():
+def test_a_diverging_simulation_is_caught(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning log into the working directory
     world = GraspWorld("sdh", make_object("bottle", 0))
     world.data.qpos[0] = np.nan
     with pytest.raises(SimulationError):
@@ -74,7 +75,5 @@ def test_diverged_trials_are_recorded_not_raised(monkeypatch):
         raise SimulationError("injected")
 
     monkeypatch.setattr(runner.world, "grasp", boom)
-    rec = next(runner.run(t) for t in range(25) if runner.run(t).status != "missed" or True)
-    assert rec.status in ("diverged", "missed", "unstable")
     recs = [runner.run(t) for t in range(25)]
     assert any(r.status == "diverged" and "injected" in r.reason for r in recs)

@@ -116,7 +116,10 @@ def default_discretizer(dim: int, random_state: int | None = None) -> SoftDiscre
     from taskgrasp_skill.discretize.bins import BinsDiscretizer
     from taskgrasp_skill.discretize.som import SOMDiscretizer
 
-    return BinsDiscretizer(random_state=random_state) if dim == 1 else SOMDiscretizer(random_state=random_state)
+    # At least two states: a one-state variable carries no information, and BIF cannot even write it.
+    if dim == 1:
+        return BinsDiscretizer(k_range=(2, 10), random_state=random_state)
+    return SOMDiscretizer(random_state=random_state)
 
 
 def _sha256(path: str) -> str:
@@ -449,6 +452,41 @@ class TaskNetwork(BaseEstimator):
         if key not in self._batches:
             self._batches[key] = BatchPosterior(self.bn_, var, observed)
         return self._batches[key](evidence, n_rows=n)
+
+    def log_joint(self, evidence: Mapping, target_state: object | None = None) -> float:
+        """log p(evidence [, target = target_state]) with continuous values as densities p(y | k).
+
+        The scale of soft evidence matters here (unlike for posteriors): each continuous value enters as
+        exp(log p(y | k) - m) with its row maximum m added back in the log, so scores of different
+        candidates (objects, grasps) are comparable. This is how p(o | t) and p(a | o, t) are ranked.
+        """
+        self._check_fitted()
+        if self.soft_evidence != "likelihood":
+            raise InvalidInputError("log_joint needs soft_evidence='likelihood'")
+        ev: dict[str, object] = {}
+        offset = 0.0
+        for name, value in (evidence or {}).items():
+            check_name("variable", name, self.variables_)
+            if value is None or name == self.target:
+                continue
+            var = self.variables_[name]
+            if var.kind == "discrete":
+                if value not in var.states:
+                    raise UnknownNameError(f"state of {name}", value, var.states)
+                ev[name] = var.states.index(value)
+                continue
+            row = as_2d_finite(np.reshape(np.asarray(value, dtype=np.float64), (1, -1)), name, var.dim)
+            ld = self.discretizers_[name].log_density(row)[0]
+            top = float(np.max(ld))
+            offset += top
+            ev[name] = np.exp(ld - top)
+        if target_state is not None:
+            t = self.variables_[self.target]
+            if target_state not in t.states:
+                raise UnknownNameError(f"state of {self.target}", target_state, t.states)
+            ev[self.target] = t.states.index(target_state)
+        p = self._inference().evidence_probability(ev)
+        return float(np.log(max(p, 1e-300)) + offset)
 
     def predict_proba(self, table: object) -> np.ndarray:
         """p(target | row) for every row, shape (N, n_classes); columns follow `classes_`."""

@@ -1,0 +1,466 @@
+"""TaskGraspImitation: the robosuite world of the imitation loop (the paper's Section VI-F, Fig. 13).
+
+A table holds the candidate objects (default: a hammer, a toy sedan and a mug, seeded variations) and,
+in a corner, the demonstration object. robosuite's Panda carries our SDH-like or Armar-like hand. At
+every reset a floating human hand performs a demonstration grasp, drawn from held-out human grasps
+for a hidden task, on the demonstration object; the robot then acts. `robosuite.make("TaskGraspImitation",
+robots="Panda", robot_hand="sdh")` builds it once this module is imported (importing `taskgrasp_skill`
+is enough).
+
+Arm actions are absolute joint targets (robosuite's JOINT_POSITION controller, absolute input), finger
+actions one value in [-1, 1] per independent finger joint; `arm_action(q, fingers)` assembles one.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import TableArena
+from robosuite.models.tasks import ManipulationTask
+from robosuite.utils.observables import Observable, sensor
+
+from taskgrasp_skill.envs.grasp_world import Contact
+from taskgrasp_skill.envs.objects import OBJECT_CLASSES, ObjectInstance, get_generator, make_object
+from taskgrasp_skill.envs.objects.robosuite_object import TaskGraspObject
+from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
+from taskgrasp_skill.envs.transforms import invert, matrix_to_pose, pose_to_matrix
+from taskgrasp_skill.exceptions import InvalidInputError, check_name
+from taskgrasp_skill.features import TASKS
+from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
+from taskgrasp_skill.hands.mjcf import add_hand
+from taskgrasp_skill.hands.robosuite_gripper import gripper_name
+
+TABLE_SIZE = (0.8, 1.2, 0.05)
+TABLE_TOP = 0.8
+# Candidate slots on the table (x forward from the table centre, y to the robot's left), and the
+# demonstration corner, out of the robot's way.
+SLOTS = ((0.02, -0.30), (0.02, 0.0), (0.02, 0.30))
+# The human demonstrates at a side table of its own, so its hand never disturbs the robot's objects. The
+# demonstration object is presented on a stand, held in the air: the database's human grasps come from
+# every direction around a free object, and a table top would block half of them.
+DEMO_TABLE_CENTER, DEMO_TABLE_HALF = (0.05, 0.95), (0.25, 0.25)
+DEMO_HEIGHT = 0.22  # the object's centre above the side table's top
+HUMAN = "human_"
+
+
+@dataclass(frozen=True)
+class DemoGrasp:
+    """A human grasp to demonstrate: the object instance, the palm pose when closing starts, the preshape."""
+
+    task: str
+    object_class: str
+    object_seed: int
+    object_params: dict
+    object_T_palm_trigger: np.ndarray
+    preshape: str
+    grasp_id: str = ""
+
+    def instance(self) -> ObjectInstance:
+        """The demonstration object."""
+        params = {k: v for k, v in self.object_params.items() if k != "bbox"}
+        return get_generator(self.object_class).build(seed=self.object_seed, **params)
+
+
+def controller_config(hand: str) -> dict:
+    """robosuite composite controller: absolute joint positions for the arm, position servos for the hand."""
+    return {
+        "type": "BASIC",
+        "body_parts": {  # the flattened form robosuite's loader produces (arms listed by name)
+            "right": {
+                    "type": "JOINT_POSITION",
+                    "input_type": "absolute",
+                    "input_max": 3.1,  # absolute targets: the limits are the joints' own
+                    "input_min": -3.1,
+                    "output_max": 3.1,
+                    "output_min": -3.1,
+                    "kp": 250,
+                    "damping_ratio": 1,
+                    "impedance_mode": "fixed",
+                    "kp_limits": [0, 500],
+                    "damping_ratio_limits": [0, 10],
+                    "qpos_limits": None,
+                    "interpolation": None,
+                    "ramp_ratio": 0.2,
+                    "gripper": {"type": "GRIP"},
+            }
+        },
+    }
+
+
+class TaskGraspImitation(ManipulationEnv):
+    """Table, candidate objects, Panda + robot hand, and a human hand that demonstrates a hidden task."""
+
+    def __init__(
+        self,
+        robots="Panda",
+        robot_hand: str = "sdh",
+        objects: tuple[str, ...] = ("hammer", "sedan", "mug"),
+        demos: list[DemoGrasp] | None = None,
+        task: str | None = None,
+        seed: int | None = None,
+        physics: PhysicsSettings = DEFAULT_PHYSICS,
+        control_freq: int = 20,
+        horizon: int = 400,
+        has_renderer: bool = False,
+        has_offscreen_renderer: bool = False,
+        use_camera_obs: bool = False,
+        **kwargs,
+    ):
+        check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
+        for c in objects:
+            check_name("object class", c, OBJECT_CLASSES)
+        if not 1 <= len(objects) <= len(SLOTS):
+            raise InvalidInputError(f"between 1 and {len(SLOTS)} candidate objects; got {len(objects)}")
+        if task is not None:
+            check_name("task", task, TASKS)
+        self.robot_hand = robot_hand
+        self.object_classes = tuple(objects)
+        self.demos = list(demos or [])
+        self.fixed_task = task
+        self.physics = physics
+        self.rng = np.random.default_rng(seed)
+        self.human = get_hand("human")
+        self.demo: DemoGrasp | None = None
+        self.demo_frames: list[tuple[np.ndarray, np.ndarray]] = []
+        super().__init__(
+            robots=robots,
+            gripper_types=gripper_name(robot_hand),
+            controller_configs=kwargs.pop("controller_configs", controller_config(robot_hand)),
+            initialization_noise=None,
+            use_camera_obs=use_camera_obs,
+            has_renderer=has_renderer,
+            has_offscreen_renderer=has_offscreen_renderer,
+            control_freq=control_freq,
+            horizon=horizon,
+            ignore_done=True,
+            hard_reset=True,
+            **kwargs,
+        )
+
+    # ---- model ---------------------------------------------------------------------------------
+    def _load_model(self):
+        super()._load_model()
+        robot = self.robots[0].robot_model
+        robot.set_base_xpos(robot.base_xpos_offset["table"](TABLE_SIZE[0]))
+        arena = TableArena(table_full_size=TABLE_SIZE, table_friction=(1.0, 5e-3, 1e-4),
+                           table_offset=(0, 0, TABLE_TOP))
+        arena.set_origin([0, 0, 0])
+        seeds = self.rng.integers(0, 10_000, size=len(self.object_classes))
+        self.instances = [make_object(c, int(s)) for c, s in zip(self.object_classes, seeds)]
+        self.objects = [TaskGraspObject(f"{c}{i}", inst) for i, (c, inst) in enumerate(zip(self.object_classes,
+                                                                                          self.instances))]
+        self.demo = self._draw_demo()
+        self.demo_instance = self.demo.instance() if self.demo else None
+        extra = [TaskGraspObject("demo_object", self.demo_instance)] if self.demo else []
+        self.model = ManipulationTask(mujoco_arena=arena, mujoco_robots=[robot],
+                                      mujoco_objects=self.objects + extra)
+        # the demonstrating human hand: a floating hand welded to a mocap body, parked above the table
+        root = ET.Element("mujoco")
+        world = ET.SubElement(root, "worldbody")
+        cx, cy = DEMO_TABLE_CENTER
+        hx, hy = DEMO_TABLE_HALF
+        ET.SubElement(world, "geom", name="demo_table", type="box", pos=f"{cx} {cy} {TABLE_TOP / 2}",
+                      size=f"{hx} {hy} {TABLE_TOP / 2}", rgba="0.85 0.82 0.75 1", friction="1 0.005 0.0001")
+        if self.demo:
+            z = TABLE_TOP + DEMO_HEIGHT
+            low = z - 0.5 * self.demo_instance.size[2]
+            ET.SubElement(world, "geom", name="demo_stand", type="cylinder", pos=f"{cx} {cy} {(TABLE_TOP + low) / 2}",
+                          size=f"0.008 {(low - TABLE_TOP) / 2}", rgba="0.5 0.5 0.55 1", contype="0", conaffinity="0")
+            ET.SubElement(world, "body", name="demo_anchor", mocap="true", pos=f"{cx} {cy} {z}")
+        add_hand(root, world, self.human, "floating", HUMAN, self.physics, pos=(0.5, 0.8, 1.6))
+        for el in world:
+            self.model.worldbody.append(el)
+        if self.demo:
+            eq = root.find("equality")
+            ET.SubElement(eq, "weld", name="demo_hold", body1="demo_anchor", body2="demo_object_main",
+                          relpose="0 0 0 1 0 0 0", solref="0.004 1")
+        for tag in ("actuator", "equality"):
+            for el in root.findall(tag):
+                target = self.model.root.find(tag)
+                if target is None:
+                    target = ET.SubElement(self.model.root, tag)
+                for child in el:
+                    target.append(child)
+
+    def _draw_demo(self) -> DemoGrasp | None:
+        """A random demonstration of the hidden task that a hand can perform on a table."""
+        if not self.demos:
+            return None
+        pool = [d for d in self.demos if self.fixed_task is None or d.task == self.fixed_task]
+        if not pool:
+            raise InvalidInputError(f"no demonstration grasp for task {self.fixed_task!r}")
+        task = self.fixed_task or str(self.rng.choice(sorted({d.task for d in pool})))
+        pool = [d for d in pool if d.task == task]
+        return pool[int(self.rng.integers(len(pool)))]
+
+    def _initialize_sim(self, xml_string=None):
+        super()._initialize_sim(xml_string)
+        m = self.sim.model._model
+        # robosuite's base.xml forces its own solver options at every rebuild: put ours back
+        ids = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+        self.physics.apply(m, np.array(ids))
+
+    def _setup_references(self):
+        super()._setup_references()
+        m = self.sim.model._model
+        self.object_body_ids = [m.body(o.root_body).id for o in self.objects]
+        self.demo_body_id = m.body("demo_object_main").id if self.demo else -1
+        self._human_base = m.body(HUMAN + self.human.links[0].name).id
+        self._human_qadr = m.jnt_qposadr[m.joint(HUMAN + "base_free").id]
+        self._human_mocap = m.body_mocapid[m.body(HUMAN + "mocap").id]
+        self._human_fingers = np.array([m.jnt_qposadr[m.joint(HUMAN + n).id] for n in self.human.joint_names])
+        self._human_act = np.array([m.actuator(f"{HUMAN}{j.name}_servo").id for j in self.human.independent_joints])
+        self._human_geoms = np.array([g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith(HUMAN)])
+        self.arm_qadr = np.array([m.jnt_qposadr[m.joint(f"robot0_joint{i}").id] for i in range(1, 8)])
+        hand = get_hand(self.robot_hand)
+        self.robot_finger_qadr = np.array(
+            [m.jnt_qposadr[m.joint(f"gripper0_right_{j.name}").id] for j in hand.independent_joints])
+        self.robot_geoms = np.array([g for g in range(m.ngeom)
+                                     if m.body(m.geom_bodyid[g]).name.startswith(("robot0_", "gripper0_"))
+                                     and (m.geom_contype[g] or m.geom_conaffinity[g])])
+        self.hand_geoms = np.array([g for g in self.robot_geoms if m.body(m.geom_bodyid[g]).name.startswith("gripper0_")])
+        self.palm_site = m.site("gripper0_right_grip_site").id
+        # semantic part of every object geom: robosuite prefixes our "<part>_<i>" geom names with the object's
+        self.geom_part = {}
+        for obj in self.model.mujoco_objects:
+            prefix = obj.naming_prefix
+            for g in range(m.ngeom):
+                name = m.geom(g).name
+                if name.startswith(prefix):
+                    self.geom_part[g] = name[len(prefix):].rsplit("_", 1)[0]
+        self.base_body = m.body("robot0_base").id
+
+    def _setup_observables(self):
+        observables = super()._setup_observables()
+
+        @sensor(modality="object")
+        def object_poses(obs_cache):
+            d = self.sim.data._data
+            return np.concatenate([np.r_[d.xpos[b], d.xquat[b]] for b in self.object_body_ids])
+
+        observables["object_poses"] = Observable(name="object_poses", sensor=object_poses,
+                                                 sampling_rate=self.control_freq)
+        return observables
+
+    # ---- reset: place objects, demonstrate ----------------------------------------------------
+    def _reset_internal(self):
+        super()._reset_internal()
+        d = self.sim.data._data
+        for obj, (x, y) in zip(self.objects, SLOTS):
+            inst = obj.instance
+            yaw = float(self.rng.uniform(-0.4, 0.4))
+            quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+            pos = (x, y, TABLE_TOP + 0.5 * inst.size[2] + 0.001)
+            self.sim.data.set_joint_qpos(obj.joints[0], np.r_[pos, quat])
+        if self.demo:
+            inst = self.demo_instance
+            demo_obj = [o for o in self.model.mujoco_objects if o.name == "demo_object"][0]
+            self.sim.data.set_joint_qpos(demo_obj.joints[0],
+                                         np.r_[DEMO_TABLE_CENTER, TABLE_TOP + DEMO_HEIGHT, 1.0, 0.0, 0.0, 0.0])
+        mujoco.mj_forward(self.sim.model._model, d)
+        self._settle(0.2)
+        self.demo_observation = None
+        if self.demo:
+            self.demo_observation = self._demonstrate()
+
+    def _hold_arm(self, q: np.ndarray) -> None:
+        d = self.sim.data._data
+        d.qpos[self.arm_qadr] = q
+        d.qvel[[self.sim.model._model.jnt_dofadr[self.sim.model._model.joint(f"robot0_joint{i}").id]
+                for i in range(1, 8)]] = 0.0
+
+    def _settle(self, seconds: float) -> None:
+        """Step the physics with the arm held still (objects come to rest on the table)."""
+        m, d = self.sim.model._model, self.sim.data._data
+        q = d.qpos[self.arm_qadr].copy()
+        for _ in range(int(seconds / m.opt.timestep)):
+            mujoco.mj_step(m, d)
+            self._hold_arm(q)
+
+    def set_human_palm(self, world_T_palm: np.ndarray, teleport: bool = False) -> None:
+        """Move the human hand's mocap target (and, if `teleport`, the hand itself) to a palm pose."""
+        spec = self.human
+        base_T_palm = pose_to_matrix(spec.palm.pos, spec.palm.quat)
+        pos, quat = matrix_to_pose(world_T_palm @ invert(base_T_palm))
+        d = self.sim.data._data
+        d.mocap_pos[self._human_mocap], d.mocap_quat[self._human_mocap] = pos, quat
+        if teleport:
+            d.qpos[self._human_qadr:self._human_qadr + 7] = np.r_[pos, quat]
+
+    def _demonstrate(self) -> dict:
+        """The human hand approaches the demo object, closes on it, holds; returns what an observer sees."""
+        m, d = self.sim.model._model, self.sim.data._data
+        demo, spec = self.demo, self.human
+        pre = spec.preshape(demo.preshape)
+        world_T_obj = self.body_pose(self.demo_body_id)
+        trigger = world_T_obj @ demo.object_T_palm_trigger
+        start = trigger.copy()
+        start[:3, 3] -= 0.2 * trigger[:3, 2]
+        d.qpos[self._human_fingers] = spec.full_q(pre.open)
+        d.ctrl[self._human_act] = pre.open
+        self.set_human_palm(start, teleport=True)
+        q_arm = d.qpos[self.arm_qadr].copy()
+        self.demo_frames = []
+        dt = m.opt.timestep
+        n_move, n_close, n_hold = int(0.6 / dt), int(0.5 / dt), int(0.2 / dt)
+        for i in range(n_move + n_close + n_hold):
+            if i < n_move:
+                s = (i + 1) / n_move
+                s = 3 * s**2 - 2 * s**3
+                T = start.copy()
+                T[:3, 3] = (1 - s) * start[:3, 3] + s * trigger[:3, 3]
+                self.set_human_palm(T)
+            elif i < n_move + n_close:
+                s = min(1.0, (i - n_move + 1) / (0.6 * n_close))
+                d.ctrl[self._human_act] = (1 - s) * np.asarray(pre.open) + s * np.asarray(pre.closed)
+            mujoco.mj_step(m, d)
+            self._hold_arm(q_arm)
+            if i % 10 == 0:
+                self.demo_frames.append((d.xpos.copy(), d.xquat.copy()))
+        obs = self._perceive_demo(trigger, world_T_obj)
+        # release and withdraw, so the human hand is out of the robot's way
+        d.ctrl[self._human_act] = pre.open
+        withdraw = self.human_palm_pose()
+        for i in range(int(0.5 / dt)):
+            withdraw[:3, 3] += np.array([0.0, 0.0, 0.6]) * dt
+            self.set_human_palm(withdraw)
+            mujoco.mj_step(m, d)
+            self._hold_arm(q_arm)
+            if i % 10 == 0:
+                self.demo_frames.append((d.xpos.copy(), d.xquat.copy()))
+        self.set_human_palm(pose_to_matrix((0.5, 0.8, 1.6), (1, 0, 0, 0)), teleport=True)
+        mujoco.mj_forward(m, d)
+        self._settle(0.1)
+        return obs
+
+    def _perceive_demo(self, world_T_trigger: np.ndarray, world_T_obj0: np.ndarray) -> dict:
+        """What a perception system extracts from the demo: contacts, palm poses, fingers (object frame)."""
+        m, d = self.sim.model._model, self.sim.data._data
+        world_T_obj = self.body_pose(self.demo_body_id)
+        obj_T_world = invert(world_T_obj)
+        contacts = self.contacts_with(self.demo_body_id, self._human_geoms)
+        q = d.qpos[self._human_fingers]
+        full = dict(zip(self.human.joint_names, q))
+        fcon = np.array([full[j.name] for j in self.human.independent_joints])
+        tips = np.array([d.site_xpos[m.site(HUMAN + t.name).id] for t in self.human.fingertips])
+        return {
+            "object": self.demo_instance,
+            "contacts": contacts,
+            "object_T_palm": obj_T_world @ self.human_palm_pose(),
+            "object_T_palm_trigger": invert(world_T_obj0) @ world_T_trigger,
+            "fcon": fcon,
+            "fingertips": (obj_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3],
+        }
+
+    # ---- state queries used by the skill -------------------------------------------------------
+    def body_pose(self, body: int) -> np.ndarray:
+        """World pose of a body (4x4)."""
+        d = self.sim.data._data
+        return pose_to_matrix(d.xpos[body], d.xquat[body])
+
+    def human_palm_pose(self) -> np.ndarray:
+        """World pose of the human hand's palm frame."""
+        m, d = self.sim.model._model, self.sim.data._data
+        s = m.site(HUMAN + "palm_frame").id
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = d.site_xmat[s].reshape(3, 3), d.site_xpos[s]
+        return T
+
+    def robot_palm_pose(self) -> np.ndarray:
+        """World pose of the robot hand's palm frame (robosuite's eef site sits on it)."""
+        d = self.sim.data._data
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = d.site_xmat[self.palm_site].reshape(3, 3), d.site_xpos[self.palm_site]
+        return T
+
+    def robot_base_pose(self) -> np.ndarray:
+        """World pose of the arm's base frame (the frame Pinocchio's arm model works in)."""
+        return self.body_pose(self.base_body)
+
+    def contacts_with(self, body: int, geoms: np.ndarray) -> list[Contact]:
+        """Contacts between `body` and the given geoms; positions and normals in the body's frame."""
+        m, d = self.sim.model._model, self.sim.data._data
+        obj_T_world = invert(self.body_pose(body))
+        geom_set = set(int(g) for g in geoms)
+        out, f = [], np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+            if b1 == body and g2 in geom_set:
+                obj_g, hand_g, sign = g1, g2, -1.0
+            elif b2 == body and g1 in geom_set:
+                obj_g, hand_g, sign = g2, g1, 1.0
+            else:
+                continue
+            mujoco.mj_contactForce(m, d, i, f)
+            out.append(Contact(self.geom_part.get(obj_g, "unknown"), (obj_T_world @ np.append(c.pos, 1.0))[:3],
+                               obj_T_world[:3, :3] @ (sign * c.frame[:3]), float(f[0]), m.geom(hand_g).name))
+        return out
+
+    def robot_collides(self, exclude_body: int | None = None) -> bool:
+        """Whether the robot (arm or hand) touches anything but itself (and `exclude_body`) right now."""
+        m, d = self.sim.model._model, self.sim.data._data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        robot = set(int(g) for g in self.robot_geoms)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if (g1 in robot) == (g2 in robot) or c.dist > 0:
+                continue
+            other = g2 if g1 in robot else g1
+            if exclude_body is not None and m.geom_bodyid[other] == exclude_body:
+                continue
+            return True
+        return False
+
+    # ---- the skill's world interface (taskgrasp_skill.skill.SkillWorld) ----------------------------
+    @property
+    def control_dt(self) -> float:
+        """Seconds per env step."""
+        return 1.0 / self.control_freq
+
+    def candidates(self) -> list:
+        """The objects on the table the robot may pick, with their current poses."""
+        from taskgrasp_skill.skill import Candidate
+
+        return [Candidate(o.name, o.instance, self.body_pose(b), b) for o, b in zip(self.objects, self.object_body_ids)]
+
+    def arm_q(self) -> np.ndarray:
+        """The arm's joint angles."""
+        return self.sim.data._data.qpos[self.arm_qadr].copy()
+
+    def finger_q(self) -> np.ndarray:
+        """The robot hand's independent finger joint angles."""
+        return self.sim.data._data.qpos[self.robot_finger_qadr].copy()
+
+    def configuration_collides(self, q_arm: np.ndarray, q_fingers: np.ndarray, ignore_body: int = -1) -> bool:
+        """Whether the robot at (q_arm, q_fingers) would touch the table or any object (but `ignore_body`)."""
+        m, d = self.sim.model._model, self.sim.data._data
+        saved = d.qpos.copy()
+        hand = get_hand(self.robot_hand)
+        full = dict(zip(hand.joint_names, hand.full_q(np.clip(q_fingers, hand.lower, hand.upper))))
+        d.qpos[self.arm_qadr] = q_arm
+        for j in hand.joint_names:
+            d.qpos[m.jnt_qposadr[m.joint(f"gripper0_right_{j}").id]] = full[j]
+        try:
+            return self.robot_collides(exclude_body=ignore_body if ignore_body >= 0 else None)
+        finally:
+            d.qpos[:] = saved
+            mujoco.mj_forward(m, d)
+
+    def reward(self, action=None):
+        """Sparse: 1 once an object is lifted 5 cm off the table in the robot's hand."""
+        return float(self._check_success())
+
+    def _check_success(self):
+        d = self.sim.data._data
+        for b in self.object_body_ids:
+            if d.xpos[b][2] > TABLE_TOP + 0.05 + 0.5 * 0.03 and self.contacts_with(b, self.hand_geoms):
+                return True
+        return False

@@ -1,0 +1,102 @@
+"""Benchmark the imitation loop over seeded episodes per robot hand: accuracy, success and speed.
+
+Prints goal-inference top-1 accuracy (full observation), object accuracy, grasp success (held through
+the lift), task success (held and the true task satisfied by the tutor's rules), and the mean wall time
+per episode with its parts; as a baseline measured in the same run, the wall time of stepping the same
+env with a constant action for the same number of control steps (the physics and robosuite floor).
+
+    python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+
+def _episodes(args: tuple[str, list[int], str | None]) -> list[dict]:
+    robot, seeds, models = args
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    import robosuite
+
+    import taskgrasp_skill.envs.imitation  # noqa: F401
+    from taskgrasp_skill.loop import run_episode
+    from taskgrasp_skill.skill import TaskGraspSkill
+    from taskgrasp_skill.train import default_models_dir, load_demos
+
+    folder = models or default_models_dir()
+    demos = load_demos(folder)
+    skill = TaskGraspSkill(robot, folder, seed=seeds[0])
+    out = []
+    for s in seeds:
+        env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=s)
+        o = run_episode(env, skill, s).to_dict()
+        steps = sum(w.steps for w in skill.plan.waypoints) if skill.plan and skill.plan.grasp else 0
+        t = time.perf_counter()  # baseline: the same number of env steps with a constant action
+        action = np.concatenate([env.arm_q(), skill.finger_command(env.finger_q())])
+        for _ in range(steps):
+            env.step(action)
+        o["baseline_step_seconds"] = time.perf_counter() - t
+        o["steps"] = steps
+        env.close()
+        out.append(o)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--robots", nargs="+", default=["sdh", "armar"])
+    ap.add_argument("--models", default=None)
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    from taskgrasp_skill.tutor import AFFORDING_CLASSES
+
+    results = {}
+    for robot in args.robots:
+        seeds = list(range(args.seed, args.seed + args.episodes))
+        parts = [seeds[i::args.workers] for i in range(args.workers)]
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(args.workers) as pool:
+            rows = [r for chunk in pool.map(_episodes, [(robot, p, args.models) for p in parts if p]) for r in chunk]
+        wall = time.perf_counter() - t0
+        n = len(rows)
+        ep_time = np.mean([r["seconds"]["total"] for r in rows])
+        base = np.mean([r["baseline_step_seconds"] for r in rows])
+        exe = np.mean([r["seconds"]["execute"] for r in rows])
+        summary = {
+            "episodes": n,
+            "goal_accuracy": np.mean([r["inferred_task"] == r["true_task"] for r in rows]),
+            "object_accuracy": np.mean([r["object_class"] in AFFORDING_CLASSES[r["true_task"]] for r in rows]),
+            "grasp_success": np.mean([r["held"] for r in rows]),
+            "task_success": np.mean([r["success"] for r in rows]),
+            "seconds_per_episode": ep_time,
+            "reset_s": np.mean([r["seconds"]["reset"] for r in rows]),
+            "plan_s": np.mean([r["seconds"]["plan"] for r in rows]),
+            "execute_s": exe,
+            "baseline_step_s": base,
+            "wall_s": wall,
+        }
+        results[robot] = {"summary": summary, "episodes": rows}
+        print(f"{robot}: {n} episodes, goal {summary['goal_accuracy']:.1%}, object {summary['object_accuracy']:.1%}, "
+              f"held {summary['grasp_success']:.1%}, task success {summary['task_success']:.1%}; "
+              f"{ep_time:.2f} s/episode (reset {summary['reset_s']:.2f}, plan {summary['plan_s']:.2f}, "
+              f"execute {exe:.2f}); executing vs bare env stepping of the same steps: {exe / max(base, 1e-9):.2f}x; "
+              f"{wall:.0f} s wall on {args.workers} workers")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1, default=float)
+
+
+if __name__ == "__main__":
+    main()

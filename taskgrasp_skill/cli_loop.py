@@ -1,0 +1,101 @@
+"""The `train` and `imitate` subcommands of the `taskgrasp` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+ROBOTS = ("sdh", "armar", "both")
+
+
+def _train(args: argparse.Namespace) -> int:
+    from taskgrasp_skill.train import train_models
+
+    hands = ("human", "armar", "sdh") if "all" in args.hand else tuple(args.hand)
+    manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet)
+    for hand, entry in manifest["hands"].items():
+        picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
+        print(f"{hand}: {entry['n_train']} training grasps; selected features -> {picked}")
+    print(f"models written to {args.out}")
+    return 0
+
+
+def _imitate(args: argparse.Namespace) -> int:
+    import numpy as np
+    import robosuite
+    from tqdm import tqdm
+
+    import taskgrasp_skill.envs.imitation  # noqa: F401  (registers TaskGraspImitation)
+    from taskgrasp_skill.loop import run_episode, summarize
+    from taskgrasp_skill.record import EpisodeRecorder
+    from taskgrasp_skill.skill import TaskGraspSkill
+    from taskgrasp_skill.train import default_models_dir, load_demos
+
+    models = Path(args.models) if args.models else default_models_dir()
+    robots = ("sdh", "armar") if args.robot == "both" else (args.robot,)
+    demos = load_demos(models)
+    skills = {r: TaskGraspSkill(r, models, seed=args.seed) for r in robots}
+    outcomes = {r: [] for r in robots}
+    rng = np.random.default_rng(args.seed)
+    recorder = EpisodeRecorder(args.rrd) if args.rrd else None
+    try:
+        for ep in tqdm(range(args.episodes), desc="imitate", unit="episode", disable=args.quiet):
+            seed = int(rng.integers(2**31 - 1))
+            for r in robots:  # the same seed gives the same table and demonstration for both hands
+                env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=r, demos=demos, task=args.task,
+                                     seed=seed)
+                out = run_episode(env, skills[r], ep, recorder=recorder, noise=args.noise,
+                                  constraints=not args.no_constraints)
+                env.close()
+                outcomes[r].append(out)
+                if args.verbose:
+                    print(json.dumps(out.to_dict()))
+    finally:
+        if recorder is not None:
+            recorder.close()
+    for r in robots:
+        s = summarize(outcomes[r])
+        print(f"{r}: {s['episodes']} episodes; goal inference {s['goal_accuracy']:.0%}, object "
+              f"{s['object_accuracy']:.0%}, grasp held {s['grasp_success']:.0%}, task success "
+              f"{s['task_success']:.0%}, {s['seconds_per_episode']:.1f} s per episode")
+    if args.rrd:
+        print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
+    if args.json:
+        Path(args.json).write_text(json.dumps({r: [o.to_dict() for o in v] for r, v in outcomes.items()}, indent=1))
+    return 0
+
+
+def add_loop_commands(sub: argparse._SubParsersAction) -> None:
+    """Add `train` and `imitate` to the subcommand parser."""
+    from taskgrasp_skill.features import TASKS
+
+    p = sub.add_parser("train", help="learn every (hand, task) Bayesian network from a grasp database",
+                       description="Algorithm VI.1 per hand and task: balanced set, soft discretisation, HITON "
+                                   "feature selection, structure and parameter learning. Writes the networks, a "
+                                   "manifest and the held-out human demonstrations to OUT.")
+    p.add_argument("--db", required=True, help="grasp database folder (from taskgrasp generate)")
+    p.add_argument("--out", required=True, help="models folder to write")
+    p.add_argument("--hand", nargs="+", default=["all"], choices=("human", "armar", "sdh", "all"),
+                   help="hands to train (default: all)")
+    p.add_argument("--seed", type=int, default=0, help="seed of splits, discretisers and selection (default: 0)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser("imitate", help="run imitation episodes: a human demonstrates, the robot infers and acts",
+                       description="Each episode: a human hand demonstrates a held-out grasp for a hidden task; the "
+                                   "robot infers the task with BN^H, picks an object and a grasp with BN^R, "
+                                   "executes it with the Panda and its hand in MuJoCo, and the outcome is judged by "
+                                   "physics (held) and by the tutor's rules (task satisfied).")
+    p.add_argument("--robot", default="sdh", choices=ROBOTS, help="robot hand; both runs each demo twice")
+    p.add_argument("--episodes", type=int, default=1, help="number of episodes (default: 1)")
+    p.add_argument("--rrd", default=None, help="write a rerun recording of every episode to this .rrd file")
+    p.add_argument("--models", default=None, help="models folder (default: the models shipped with the package)")
+    p.add_argument("--task", default=None, choices=TASKS, help="fix the hidden task (default: random)")
+    p.add_argument("--seed", type=int, default=0, help="seed of tables and demonstrations (default: 0)")
+    p.add_argument("--noise", type=float, default=0.0, help="sensor noise (std) on the perceived features")
+    p.add_argument("--no-constraints", action="store_true", help="perceive no constraint features (partial)")
+    p.add_argument("--json", default=None, help="also write every outcome to this JSON file")
+    p.add_argument("--verbose", action="store_true", help="print each episode's outcome")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_imitate)

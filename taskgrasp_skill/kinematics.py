@@ -1,0 +1,110 @@
+"""Pinocchio kinematics of robosuite's Panda arm carrying one of our hands: palm FK and damped-least-squares IK.
+
+Pinocchio's MJCF parser reads the Panda's single kinematic tree exactly (FK equal to MuJoCo's to
+1e-14); the hand is a fixed frame on the flange at the mount pose the robosuite gripper uses, so the
+arm's IK target is the palm frame (approach axis +z) itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from taskgrasp_skill.exceptions import DimensionError, NonFiniteError
+from taskgrasp_skill.hands import HandSpec
+from taskgrasp_skill.hands.robosuite_gripper import flange_T_base
+from taskgrasp_skill.envs.transforms import pose_to_matrix
+
+FLANGE = "right_hand"  # the Panda body robosuite mounts grippers on
+
+
+@dataclass
+class IKResult:
+    """An IK solution: joint angles, whether it converged, and the remaining position/orientation error."""
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    rotation_error: float
+    iterations: int
+
+
+class ArmKinematics:
+    """The Panda's 7 joints and the palm frame of the hand mounted on its flange (base frame = robot base)."""
+
+    def __init__(self, hand: HandSpec):
+        from robosuite.utils.mjcf_utils import xml_path_completion
+
+        self.hand = hand
+        self.model = pin.buildModelFromMJCF(xml_path_completion("robots/panda/robot.xml"))
+        self.data = self.model.createData()
+        flange = self.model.getFrameId(FLANGE)
+        base_T_palm = pose_to_matrix(hand.palm.pos, hand.palm.quat)
+        flange_T_palm = flange_T_base(hand) @ base_T_palm
+        placement = self.model.frames[flange].placement * pin.SE3(flange_T_palm[:3, :3], flange_T_palm[:3, 3])
+        self.palm = self.model.addFrame(
+            pin.Frame("palm", self.model.frames[flange].parentJoint, flange, placement, pin.FrameType.OP_FRAME)
+        )
+        self.data = self.model.createData()
+        self.lower = self.model.lowerPositionLimit.copy()
+        self.upper = self.model.upperPositionLimit.copy()
+
+    @property
+    def nq(self) -> int:
+        """Number of arm joints."""
+        return self.model.nq
+
+    def _check(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nq,):
+            raise DimensionError(f"the arm has {self.nq} joints; got shape {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise NonFiniteError("arm configuration holds NaN or inf")
+        return q
+
+    def palm_pose(self, q: np.ndarray) -> np.ndarray:
+        """base_T_palm (4x4) at arm joints q."""
+        pin.framesForwardKinematics(self.model, self.data, self._check(q))
+        return self.data.oMf[self.palm].homogeneous.copy()
+
+    def solve(
+        self,
+        base_T_palm: np.ndarray,
+        q_init: np.ndarray,
+        max_iter: int = 150,
+        damping: float = 1e-3,
+        pos_tol: float = 1e-3,
+        rot_tol: float = 1e-2,
+        restarts: int = 4,
+        seed: int = 0,
+    ) -> IKResult:
+        """Damped least-squares IK of the palm frame, within joint limits; random restarts if stuck.
+
+        Written here because Pinocchio offers the Jacobians but no IK solver: each iteration solves
+        (J J^T + damping I) dx = err for the 6-D frame error (log map, local frame) and clips to the limits.
+        """
+        target = pin.SE3(np.asarray(base_T_palm)[:3, :3], np.asarray(base_T_palm)[:3, 3])
+        rng = np.random.default_rng(seed)
+        best: IKResult | None = None
+        starts = [self._check(q_init)] + [rng.uniform(self.lower, self.upper) for _ in range(restarts)]
+        for q in starts:
+            q = q.copy()
+            for it in range(max_iter):
+                pin.framesForwardKinematics(self.model, self.data, q)
+                err = pin.log6(self.data.oMf[self.palm].actInv(target)).vector
+                pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
+                if pe < pos_tol and re < rot_tol:
+                    break
+                J = pin.computeFrameJacobian(self.model, self.data, q, self.palm, pin.ReferenceFrame.LOCAL)
+                J = -pin.Jlog6(self.data.oMf[self.palm].actInv(target)) @ J
+                dq = -J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err)
+                q = np.clip(q + np.clip(dq, -0.3, 0.3), self.lower, self.upper)
+            res = IKResult(q, pe < pos_tol and re < rot_tol, pe, re, it + 1)
+            if res.success:
+                return res
+            if best is None or pe + 0.1 * re < best.position_error + 0.1 * best.rotation_error:
+                best = res
+        assert best is not None
+        return best

@@ -1,0 +1,198 @@
+"""The closed imitation loop: demonstrate, infer the goal, choose object and grasp, execute, judge, record.
+
+`run_episode` drives a `TaskGraspImitation` env with a `TaskGraspSkill` and returns an `EpisodeOutcome`:
+the true (hidden) task, the inferred task and its probability, the chosen object and grasp with their
+probabilities, whether the grasp held through the lift (physics) and whether it satisfies the true task
+by the tutor's rules (independent of the networks), and timings.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from taskgrasp_skill.envs.transforms import invert
+from taskgrasp_skill.hands import get_hand
+from taskgrasp_skill.trials import GraspRecord, compute_features, volume_samples
+from taskgrasp_skill.tutor import AFFORDING_CLASSES, Tutor
+
+LIFT_SUCCESS = 0.05  # metres the object must rise with the hand
+
+
+@dataclass
+class EpisodeOutcome:
+    """What happened in one episode (all plain data, so it serialises to JSON)."""
+
+    episode: int
+    robot_hand: str
+    true_task: str
+    demo_object: str
+    inferred_task: str
+    task_probability: float
+    task_probabilities: dict[str, float]
+    chosen_object: str
+    object_class: str
+    object_probability: float
+    grasp_probability: float
+    grasp_feasible: bool
+    held: bool
+    lifted: float
+    task_satisfied: bool
+    success: bool
+    reason: str = ""
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """Plain-data form."""
+        return asdict(self)
+
+
+def judge_grasp(env, candidate, plan) -> tuple[bool, str]:
+    """Whether the robot's grasp, as it stands in the physics now, affords the true task (tutor rules, no noise)."""
+    hand = get_hand(env.robot_hand)
+    body = candidate.body
+    contacts = env.contacts_with(body, env.hand_geoms)
+    if not contacts:
+        return False, "no contact"
+    world_T_obj = env.body_pose(body)
+    obj_T_world = invert(world_T_obj)
+    m, d = env.sim.model._model, env.sim.data._data
+    tips = np.array([d.site_xpos[m.site(f"gripper0_right_{t.name}").id] for t in hand.fingertips])
+    g = plan.grasp
+    rec = GraspRecord(hand.name, 0, candidate.instance.object_class, candidate.instance.seed,
+                      dict(candidate.instance.params), g.hypothesis.to_dict(), "stable", contacts=contacts,
+                      object_T_palm=obj_T_world @ env.robot_palm_pose(), object_T_palm_trigger=g.object_T_palm,
+                      fingertips=(obj_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
+    rec.features = compute_features(candidate.instance, hand, contacts, rec.object_T_palm, g.object_T_palm,
+                                    env.finger_q(), volume_samples(candidate.instance))
+    labels = Tutor(noise=None)(rec)
+    return bool(labels[env.demo.task]), ""
+
+
+def run_episode(env, skill, episode: int = 0, recorder=None, noise: float = 0.0, constraints: bool = True,
+                max_steps: int | None = None) -> EpisodeOutcome:
+    """One episode: reset (the human demonstrates), reason, execute, judge; optionally record it."""
+    t0 = time.perf_counter()
+    env.reset()
+    out = execute_plan(env, skill, episode, recorder, noise, constraints, max_steps)
+    out.seconds["reset"] = out.seconds["total"] = 0.0
+    out.seconds["reset"] = time.perf_counter() - t0 - sum(v for k, v in out.seconds.items() if k != "reset")
+    out.seconds["total"] = time.perf_counter() - t0
+    return out
+
+
+def execute_plan(env, skill, episode: int = 0, recorder=None, noise: float = 0.0, constraints: bool = True,
+                 max_steps: int | None = None) -> EpisodeOutcome:
+    """Everything after the demonstration: observe it, reason, execute, judge (the env is already reset)."""
+    t_reset = time.perf_counter()
+    obs = None
+    if recorder is not None:
+        recorder.begin_episode(f"{episode:04d}_{env.robot_hand}")
+        recorder.log_scene(env.sim.model._model)
+        for k, (xpos, xquat) in enumerate(env.demo_frames):
+            d = env.sim.data._data
+            saved = d.xpos.copy(), d.xquat.copy()
+            d.xpos[:], d.xquat[:] = xpos, xquat
+            recorder.log_state(d, step=k, sim_time=k * 10 * env.sim.model._model.opt.timestep)
+            d.xpos[:], d.xquat[:] = saved
+        recorder.log_text("log", f"demonstration: {env.demo.grasp_id} on a {env.demo.object_class} (task hidden)")
+    skill.observe(env.demo_observation, noise=noise, constraints=constraints)
+    goal = skill.infer_goal()
+    plan = skill.plan_episode(env, goal)
+    t_plan = time.perf_counter()
+    choice = plan.object
+    step0 = len(env.demo_frames)
+    if recorder is not None:
+        recorder.log_probabilities("p_task", list(goal.probabilities), list(goal.probabilities.values()), step=step0)
+        recorder.log_probabilities("p_object", [c.name for c in env.candidates()], list(choice.probabilities),
+                                   step=step0)
+        top = plan.grasps[:10]
+        recorder.log_probabilities("grasp_scores", [f"{i}:{g.hypothesis.preshape}{'' if g.feasible else ' (x)'}"
+                                                    for i, g in enumerate(top)], [g.probability for g in top],
+                                   step=step0)
+        recorder.log_text("log", f"inferred {goal.task} (p={goal.probabilities[goal.task]:.2f}); "
+                                 f"object {choice.candidate.name} (p={choice.probabilities[choice.index]:.2f})")
+    cand = choice.candidate
+    z0 = env.body_pose(cand.body)[2, 3]
+    held, lifted, satisfied, reason = False, 0.0, False, ""
+    if plan.grasp is None:
+        reason = "no reachable, collision-free grasp"
+    else:
+        if recorder is not None:
+            _log_ghost(recorder, env, plan, step0)
+        palm_path = []
+        n = 0
+        limit = max_steps or 10_000
+        while not skill.done and n < limit:
+            action = skill.act(obs, world=env)
+            obs, _, _, _ = env.step(action)
+            n += 1
+            palm_path.append(env.robot_palm_pose()[:3, 3].copy())
+            if recorder is not None:
+                recorder.log_state(env.sim.data._data, step=step0 + n, sim_time=env.sim.data._data.time)
+        lifted = float(env.body_pose(cand.body)[2, 3] - z0)
+        in_hand = bool(env.contacts_with(cand.body, env.hand_geoms))
+        held = lifted >= LIFT_SUCCESS and in_hand
+        if held:
+            satisfied, reason = judge_grasp(env, cand, plan)
+        else:
+            reason = "dropped" if lifted < LIFT_SUCCESS else "not in the hand"
+        if recorder is not None:
+            recorder.log_trajectory("palm", np.array(palm_path), color=(1.0, 0.63, 0.0))
+    t_end = time.perf_counter()
+    out = EpisodeOutcome(
+        episode=episode, robot_hand=env.robot_hand, true_task=env.demo.task, demo_object=env.demo.object_class,
+        inferred_task=goal.task, task_probability=float(goal.probabilities[goal.task]),
+        task_probabilities={t: float(p) for t, p in goal.probabilities.items()},
+        chosen_object=cand.name, object_class=cand.instance.object_class,
+        object_probability=float(choice.probabilities[choice.index]),
+        grasp_probability=float(plan.grasp.probability) if plan.grasp else 0.0,
+        grasp_feasible=plan.grasp is not None, held=held, lifted=lifted, task_satisfied=satisfied,
+        success=held and satisfied, reason=reason,
+        seconds={"plan": t_plan - t_reset, "execute": t_end - t_plan, "total": t_end - t_reset},
+    )
+    if recorder is not None:
+        recorder.log_text("outcome", _summary(out), level="INFO" if out.success else "WARN")
+    return out
+
+
+def _summary(o: EpisodeOutcome) -> str:
+    return (f"true task {o.true_task}; inferred {o.inferred_task} (p={o.task_probability:.2f}); "
+            f"object {o.chosen_object} (p={o.object_probability:.2f}); held={o.held} "
+            f"(lifted {o.lifted * 100:.1f} cm); task satisfied={o.task_satisfied}; success={o.success}"
+            + (f"; {o.reason}" if o.reason else ""))
+
+
+def _log_ghost(recorder, env, plan, step: int) -> None:
+    """The chosen grasp as a ghost hand: the robot hand's geoms at the planned grasp configuration."""
+    from taskgrasp_skill.record import ghost_geoms
+
+    m, d = env.sim.model._model, env.sim.data._data
+    import mujoco
+
+    saved = d.qpos.copy()
+    d.qpos[env.arm_qadr] = plan.grasp.q_grasp
+    mujoco.mj_kinematics(m, d)
+    bodies = sorted({int(m.geom_bodyid[g]) for g in env.hand_geoms})
+    recorder.log_ghost("grasp", ghost_geoms(m, d, bodies=bodies), step=step)
+    d.qpos[:] = saved
+    mujoco.mj_forward(m, d)
+
+
+def summarize(outcomes: list[EpisodeOutcome]) -> dict[str, float]:
+    """Goal-inference accuracy, object accuracy, grasp success, task success, mean episode time."""
+    if not outcomes:
+        return {}
+    n = len(outcomes)
+
+    return {
+        "episodes": n,
+        "goal_accuracy": sum(o.inferred_task == o.true_task for o in outcomes) / n,
+        "object_accuracy": sum(o.object_class in AFFORDING_CLASSES[o.true_task] for o in outcomes) / n,
+        "grasp_success": sum(o.held for o in outcomes) / n,
+        "task_success": sum(o.success for o in outcomes) / n,
+        "seconds_per_episode": float(np.mean([o.seconds["total"] for o in outcomes])),
+    }
+

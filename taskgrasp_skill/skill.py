@@ -1,0 +1,390 @@
+"""TaskGraspSkill: watch a human grasp, infer the task, pick the object and a grasp for the robot's own hand.
+
+The paper's Section VI-F as a plug-in for any agent:
+
+    t*  = argmax_t p(t | o, a, c, BN^H)        infer_goal()      human networks, one per task
+    o*  = argmax_o p(o | t*, BN^R)             select_object()   robot networks, over the table's objects
+    a*  = argmax_a p(a | o*, t*, BN^R)         select_grasp()    planner hypotheses, reachable, collision-free
+    act(obs)                                   the arm and finger actions that execute a* (Pinocchio IK)
+
+The skill talks to its world through a small interface (`SkillWorld`: the candidate objects and their
+poses, the arm's configuration and base pose, a collision query, the control period), which
+`envs.imitation.TaskGraspImitation` implements; any other environment can implement it too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld
+from taskgrasp_skill.envs.objects import ObjectInstance
+from taskgrasp_skill.envs.transforms import invert
+from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, UnknownNameError, check_name
+from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, features_for
+from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
+from taskgrasp_skill.kinematics import ArmKinematics
+from taskgrasp_skill.planner import GraspHypothesis, plan_grasps, start_distance
+from taskgrasp_skill.train import HandModels, default_models_dir
+from taskgrasp_skill.trials import compute_features, volume_samples
+
+OBJECT_FEATURES = ("obcl", "size", "conv", "ecce")
+PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
+LIFT = 0.10
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """An object the robot may pick: its instance, its world pose, and the world's id for it."""
+
+    name: str
+    instance: ObjectInstance
+    world_T_object: np.ndarray
+    body: int = -1
+
+
+class SkillWorld(Protocol):
+    """What the skill needs from an environment."""
+
+    control_dt: float
+
+    def candidates(self) -> list[Candidate]: ...
+
+    def arm_q(self) -> np.ndarray: ...
+
+    def finger_q(self) -> np.ndarray: ...
+
+    def robot_base_pose(self) -> np.ndarray: ...
+
+    def configuration_collides(self, q_arm: np.ndarray, q_fingers: np.ndarray, ignore_body: int = -1) -> bool: ...
+
+
+@dataclass
+class GoalEstimate:
+    """p(task | demonstration) over the tasks, the most likely task, and each network's p(T = 1 | e)."""
+
+    probabilities: dict[str, float]
+    task: str
+    per_network: dict[str, float]
+
+
+@dataclass
+class ObjectChoice:
+    """p(o | t*) over the candidates and the chosen one."""
+
+    probabilities: np.ndarray
+    index: int
+    candidate: Candidate
+
+
+@dataclass
+class GraspChoice:
+    """A ranked grasp hypothesis on the chosen object, with its feasibility on the robot."""
+
+    hypothesis: GraspHypothesis
+    object_T_palm: np.ndarray  # trigger pose found by the approach (collision queries), object frame
+    advance: float
+    log_score: float
+    probability: float = 0.0
+    feasible: bool = False
+    reason: str = ""
+    q_pregrasp: np.ndarray | None = None
+    q_grasp: np.ndarray | None = None
+
+
+@dataclass
+class Waypoint:
+    """One segment of the executed motion: arm joint targets reached over `steps` control steps."""
+
+    q_arm: np.ndarray
+    fingers: np.ndarray | None  # independent finger targets (rad), or None = lock at the current posture
+    steps: int
+    phase: str
+
+
+@dataclass
+class Plan:
+    """The whole decision of one episode, from goal to motion."""
+
+    goal: GoalEstimate
+    object: ObjectChoice
+    grasps: list[GraspChoice]
+    grasp: GraspChoice | None
+    waypoints: list[Waypoint] = field(default_factory=list)
+
+
+class TaskGraspSkill:
+    """The skill: BN^H (human) for the goal, BN^R (robot hand) for object and grasp, IK for the arm."""
+
+    def __init__(
+        self,
+        robot_hand: str = "sdh",
+        models_dir: str | Path | None = None,
+        n_hypotheses: int = 160,
+        max_ik_attempts: int = 150,
+        seed: int = 0,
+    ):
+        check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
+        folder = Path(models_dir) if models_dir is not None else default_models_dir()
+        self.robot_hand = robot_hand
+        self.hand = get_hand(robot_hand)
+        self.human = get_hand("human")
+        self.human_models = HandModels.load(folder / "human" / "select", "human")
+        self.robot_models = HandModels.load(folder / robot_hand / "full", robot_hand)
+        self._check_models()
+        self.arm = ArmKinematics(self.hand)
+        self.n_hypotheses = n_hypotheses
+        self.max_ik_attempts = max_ik_attempts
+        self.rng = np.random.default_rng(seed)
+        self.evidence: dict[str, object] | None = None
+        self.plan: Plan | None = None
+        self._cursor = (0, 0)
+        self._locked: np.ndarray | None = None
+        self._last_fingers: np.ndarray | None = None
+
+    def _check_models(self) -> None:
+        """Refuse networks trained for another hand (their fcon width gives them away)."""
+        for models, spec in ((self.human_models, self.human), (self.robot_models, self.hand)):
+            for task, net in models.networks.items():
+                var = net.variables_.get("fcon")
+                if var is not None and var.dim != spec.dof:
+                    raise InvalidInputError(
+                        f"the {task} network in the {spec.name} models has fcon of dimension {var.dim}, but the "
+                        f"{spec.name} hand has {spec.dof} joints: these models belong to another hand")
+
+    # ---- perception -------------------------------------------------------------------------
+    def observe(self, demo: dict, noise: float = 0.0, constraints: bool = True) -> dict[str, object]:
+        """Evidence (Fig. 9 features) perceived from a demonstration; optional noise; C features optional.
+
+        `demo` holds what a perception system extracts from the scene (envs.imitation gives it): the
+        object instance, hand-object contacts, final and trigger palm poses, finger joints, fingertips,
+        all in the object frame. `noise` is the standard deviation of zero-mean Gaussian sensor noise, in
+        each continuous feature's own units, added after the features are computed (unit vectors renormalised).
+        """
+        obj: ObjectInstance = demo["object"]
+        fcon = np.asarray(demo["fcon"], dtype=float)
+        if fcon.shape != (self.human.dof,):
+            raise DimensionError(f"the demonstration has {fcon.shape} finger joints; the human hand has "
+                                 f"{self.human.dof}")
+        contacts: list[Contact] = list(demo["contacts"])
+        feats = compute_features(obj, self.human, contacts, np.asarray(demo["object_T_palm"]),
+                                 np.asarray(demo["object_T_palm_trigger"]), fcon, volume_samples(obj))
+        if noise > 0:
+            for f in features_for(self.human.dof):
+                if f.discrete:
+                    continue
+                feats[f.name] = feats[f.name] + self.rng.normal(0.0, noise, f.dim)
+            feats["npos"] = feats["npos"] / np.linalg.norm(feats["npos"])
+            feats["dir"] = canonical_quaternion(feats["dir"])
+        if not constraints:
+            for name in CONSTRAINT_FEATURES:
+                feats.pop(name, None)
+        self.evidence = feats
+        return feats
+
+    # ---- reasoning ---------------------------------------------------------------------------
+    def infer_goal(self, evidence: dict | None = None) -> GoalEstimate:
+        """p(task | o, a, c) from BN^H: each task's network gives p(T = 1 | e); normalised over tasks."""
+        ev = evidence if evidence is not None else self.evidence
+        if ev is None:
+            raise InvalidInputError("observe a demonstration (or pass evidence) before infer_goal")
+        per = {}
+        for task, net in self.human_models.networks.items():
+            use = {k: v for k, v in ev.items() if k in net.variables_ and k != net.target}
+            p = net.posterior(net.target, use)
+            per[task] = float(p[list(net.classes_).index(1)])
+        total = sum(per.values())
+        probs = {t: (p / total if total > 0 else 1.0 / len(per)) for t, p in per.items()}
+        return GoalEstimate(probs, max(probs, key=probs.get), per)
+
+    def _object_evidence(self, obj: ObjectInstance) -> dict[str, object]:
+        return {"obcl": obj.object_class, "size": obj.size, "conv": np.array([obj.convexity]),
+                "ecce": np.array([obj.eccentricity])}
+
+    def _network(self, task: str):
+        check_name("task", task, TASKS)
+        if task not in self.robot_models.networks:
+            raise UnknownNameError("task", task, self.robot_models.tasks)
+        return self.robot_models.networks[task]
+
+    def select_object(self, candidates: list[Candidate], task: str) -> ObjectChoice:
+        """p(o | t) over the candidates, from BN^R: each candidate's O features scored by p(o | T = 1)."""
+        if not candidates:
+            raise InvalidInputError("no candidate objects to choose from")
+        net = self._network(task)
+        logs = []
+        for c in candidates:
+            ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
+            logs.append(net.log_joint(ev, target_state=1) if ev else 0.0)
+        logs = np.asarray(logs)
+        p = np.exp(logs - logs.max())
+        p /= p.sum()
+        i = int(np.argmax(p))
+        return ObjectChoice(p, i, candidates[i])
+
+    def rank_grasps(self, candidate: Candidate, task: str) -> list[GraspChoice]:
+        """Planner hypotheses on the object, each approached (collision queries) and scored by p(a | o, t)."""
+        net = self._network(task)
+        obj = candidate.instance
+        world = GraspWorld(self.hand, obj)
+        plan = plan_grasps(self.hand, obj, n_sphere=48, seed=int(self.rng.integers(1 << 30)))
+        weights = np.array([h.weight for h in plan])
+        picks = self.rng.choice(len(plan), size=min(self.n_hypotheses, len(plan)), replace=False,
+                                p=weights / weights.sum())
+        o_ev = {k: v for k, v in self._object_evidence(obj).items() if k in net.variables_}
+        out = []
+        for k in picks:
+            h = plan[int(k)]
+            pre = self.hand.preshape(h.preshape)
+            world.reset()
+            trigger = world.approach(h.start_pose(start_distance(obj)), np.asarray(pre.open))
+            if trigger is None:
+                continue
+            advance = world.palm_gap()
+            a_ev = {"dir": canonical_quaternion(_quat(trigger)), "npos": trigger[:3, 3] / np.linalg.norm(trigger[:3, 3]),
+                    "radius": np.array([np.linalg.norm(trigger[:3, 3] + advance * trigger[:3, 2])])}
+            ev = o_ev | {k: v for k, v in a_ev.items() if k in net.variables_}
+            out.append(GraspChoice(h, trigger, advance, net.log_joint(ev, target_state=1)))
+        if not out:
+            raise InvalidInputError(f"no grasp hypothesis reaches the {obj.object_class}")
+        out.sort(key=lambda g: -g.log_score)
+        s = np.array([g.log_score for g in out])
+        p = np.exp(s - s.max())
+        p /= p.sum()
+        for g, pi in zip(out, p):
+            g.probability = float(pi)
+        return out
+
+    def select_grasp(self, candidate: Candidate, task: str, world: SkillWorld) -> tuple[list[GraspChoice], GraspChoice | None]:
+        """The best-ranked grasp the arm can reach without collision (IK + the world's collision query)."""
+        ranked = self.rank_grasps(candidate, task)
+        base_T_world = invert(world.robot_base_pose())
+        q0 = world.arm_q()
+        attempts = 0
+        for g in ranked:
+            if attempts >= self.max_ik_attempts:
+                break
+            pre = self.hand.preshape(g.hypothesis.preshape)
+            world_T_grasp = candidate.world_T_object @ g.object_T_palm
+            # cheap geometric screen before any IK: a palm moving upwards comes from under the table
+            if world_T_grasp[2, 2] > 0.5:
+                g.reason = "approach from below the table"
+                continue
+            attempts += 1
+            world_T_pre = world_T_grasp.copy()
+            world_T_pre[:3, 3] -= PREGRASP_BACKOFF * world_T_grasp[:3, 2]
+            ik_pre = self.arm.solve(base_T_world @ world_T_pre, q0, seed=attempts)
+            if not ik_pre.success:
+                g.reason = "pregrasp pose out of reach"
+                continue
+            ik = self.arm.solve(base_T_world @ world_T_grasp, ik_pre.q, restarts=0)
+            if not ik.success:
+                g.reason = "grasp pose out of reach"
+                continue
+            if world.configuration_collides(ik.q, np.asarray(pre.open), ignore_body=candidate.body):
+                g.reason = "the hand would hit the table or another object"
+                continue
+            if world.configuration_collides(ik_pre.q, np.asarray(pre.open)):
+                g.reason = "the pregrasp pose collides"
+                continue
+            g.feasible, g.q_pregrasp, g.q_grasp = True, ik_pre.q, ik.q
+            return ranked, g
+        return ranked, None
+
+    # ---- acting ------------------------------------------------------------------------------
+    def plan_episode(self, world: SkillWorld, goal: GoalEstimate | None = None) -> Plan:
+        """Goal, object, grasp and the motion that executes it; kept for `act`."""
+        goal = goal or self.infer_goal()
+        choice = self.select_object(world.candidates(), goal.task)
+        ranked, grasp = self.select_grasp(choice.candidate, goal.task, world)
+        plan = Plan(goal, choice, ranked, grasp)
+        if grasp is not None:
+            plan.waypoints = self._waypoints(world, choice.candidate, grasp)
+        self.plan, self._cursor = plan, (0, 0)
+        self._locked, self._last_fingers = None, None
+        return plan
+
+    def _waypoints(self, world: SkillWorld, cand: Candidate, g: GraspChoice) -> list[Waypoint]:
+        steps = lambda seconds: max(1, int(round(seconds / world.control_dt)))  # noqa: E731
+        pre = self.hand.preshape(g.hypothesis.preshape)
+        base_T_world = invert(world.robot_base_pose())
+        world_T_grasp = cand.world_T_object @ g.object_T_palm
+        q_open, q_closed = np.asarray(pre.open), np.asarray(pre.closed)
+        wps = [Waypoint(g.q_pregrasp, q_open, steps(1.6), "pregrasp")]
+        q = g.q_pregrasp
+        # straight approach: IK along the line, each solution seeding the next
+        for s in np.linspace(0.0, 1.0, 6)[1:]:
+            T = world_T_grasp.copy()
+            T[:3, 3] -= (1.0 - s) * PREGRASP_BACKOFF * world_T_grasp[:3, 2]
+            q = self.arm.solve(base_T_world @ T, q, restarts=0).q
+            wps.append(Waypoint(q, q_open, steps(0.2), "approach"))
+        squeeze = world_T_grasp.copy()
+        squeeze[:3, 3] += g.advance * world_T_grasp[:3, 2]  # pull the object into the palm while closing
+        q_sq = self.arm.solve(base_T_world @ squeeze, q, restarts=0).q
+        wps.append(Waypoint(q_sq, q_closed, steps(0.8), "close"))
+        wps.append(Waypoint(q_sq, None, steps(0.2), "lock"))
+        lift = squeeze.copy()
+        lift[:3, 3] += np.array([0.0, 0.0, LIFT])
+        q_lift = q_sq
+        for s in np.linspace(0.0, 1.0, 6)[1:]:
+            T = squeeze.copy()
+            T[:3, 3] += np.array([0.0, 0.0, s * LIFT])
+            q_lift = self.arm.solve(base_T_world @ T, q_lift, restarts=0).q
+            wps.append(Waypoint(q_lift, None, steps(0.25), "lift"))
+        wps.append(Waypoint(q_lift, None, steps(0.6), "hold"))
+        return wps
+
+    @property
+    def done(self) -> bool:
+        """Whether every waypoint of the plan has been executed."""
+        return self.plan is None or self._cursor[0] >= len(self.plan.waypoints)
+
+    @property
+    def phase(self) -> str:
+        """The phase of the next action ('done' once finished)."""
+        return "done" if self.done else self.plan.waypoints[self._cursor[0]].phase
+
+    def act(self, obs: dict | None = None, world: SkillWorld | None = None) -> np.ndarray:
+        """The next action: arm joint targets (interpolated towards the waypoint) and finger commands in [-1, 1]."""
+        if self.plan is None or not self.plan.waypoints:
+            raise InvalidInputError("no executable plan: call plan_episode first (and check plan.grasp)")
+        i, k = self._cursor
+        i = min(i, len(self.plan.waypoints) - 1)
+        wp = self.plan.waypoints[i]
+        prev = self.plan.waypoints[i - 1] if i > 0 else None
+        q_from = prev.q_arm if prev is not None else (world.arm_q() if world is not None else wp.q_arm)
+        s = min(1.0, (k + 1) / wp.steps)
+        s = 3 * s**2 - 2 * s**3
+        q_arm = (1 - s) * q_from + s * wp.q_arm
+        if wp.fingers is None:
+            if self._locked is None:
+                # lock (once, when the fingers stop being commanded): servo targets just past the posture
+                # they stopped at, so the servos keep stiffness instead of sitting at their force limit
+                current = world.finger_q() if world is not None else self._last_fingers
+                target = self._last_fingers if self._last_fingers is not None else current
+                delta = 0.7 * self.hand.force_limits / self.hand.gains
+                self._locked = np.clip(current + np.sign(target - current) * delta, self.hand.lower, self.hand.upper)
+            fingers = self._locked
+        else:
+            prev_f = prev.fingers if prev is not None and prev.fingers is not None else wp.fingers
+            fingers = (1 - s) * prev_f + s * wp.fingers
+            self._last_fingers, self._locked = wp.fingers, None
+        k += 1
+        if k >= wp.steps:
+            i, k = i + 1, 0
+        self._cursor = (i, k)
+        return np.concatenate([q_arm, self.finger_command(fingers)])
+
+    def finger_command(self, q: np.ndarray) -> np.ndarray:
+        """robosuite finger actions in [-1, 1] for finger joint targets (it maps them onto the joint ranges)."""
+        lo, hi = self.hand.lower, self.hand.upper
+        return np.clip(2.0 * (np.asarray(q) - lo) / (hi - lo) - 1.0, -1.0, 1.0)
+
+
+def _quat(T: np.ndarray) -> np.ndarray:
+    from taskgrasp_skill.envs.transforms import matrix_to_quat_wxyz
+
+    return matrix_to_quat_wxyz(T[:3, :3])

@@ -1,0 +1,205 @@
+"""Training the hand-specific task networks from a grasp database (the paper's Algorithm VI.1 + Section IV-B).
+
+For each (hand, task): the per-task balanced dataset (Table I); every continuous feature soft-discretised
+(SOM for the multivariate ones, 1-D GMM bins for the scalars) and hardened to states; HITON-MB plus the
+SVM backward wrapper pick the task's features on those states; a `TaskNetwork` over the picked features
+and the binary task variable T is learned (Chow-Liu start, BIC hill climbing, BDeu parameters).
+
+A fixed share of the human hand's labelled grasps (by a hash of their id) is held out of training:
+those are the demonstrations of the imitation loop. `train_models` writes
+
+    OUT/manifest.json                 seeds, database fingerprint, selected features, sizes
+    OUT/<hand>/select/<task>/         the task's network over its selected features (Fig. 8; goal inference)
+    OUT/<hand>/full/<task>/           the task's network over all Fig. 9 features (object and grasp
+                                      planning: p(o | t) and p(a | o, t) need the O and A variables,
+                                      which feature selection may have pruned)
+    OUT/demos.json                    held-out human grasps per task, for the imitation environment
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+from tqdm import tqdm
+
+from taskgrasp_skill.bn import TaskNetwork, Variable
+from taskgrasp_skill.database import balanced_dataset, feature_variables, load_table, table_features
+from taskgrasp_skill.database.schema import task_column
+from taskgrasp_skill.exceptions import CorruptFileError, check_name
+from taskgrasp_skill.features import TASKS
+from taskgrasp_skill.hands import HAND_NAMES
+from taskgrasp_skill.io import atomic_write_text
+from taskgrasp_skill.selection import select_features
+
+HOLDOUT_FRACTION = 0.2
+MANIFEST = "manifest.json"
+DEMOS = "demos.json"
+MAX_DEMOS_PER_TASK = 80
+
+
+def held_out(grasp_ids: Sequence[str], fraction: float = HOLDOUT_FRACTION, seed: int = 0) -> np.ndarray:
+    """Boolean mask of the grasps held out of training, by a seeded hash of the id (stable across runs)."""
+    return np.array([(zlib.crc32(f"{seed}:{g}".encode()) % 10_000) < fraction * 10_000 for g in grasp_ids])
+
+
+def _codes(features: dict[str, np.ndarray], variables: Sequence[Variable], seed: int) -> dict[str, np.ndarray]:
+    """Every feature as integer states: classes by index, continuous ones by their discretiser's argmax."""
+    from taskgrasp_skill.bn import default_discretizer
+
+    out = {}
+    for i, v in enumerate(variables):
+        col = features[v.name]
+        if v.kind == "discrete":
+            out[v.name] = np.array([v.states.index(x) for x in col.tolist()])
+        else:
+            disc = default_discretizer(v.dim, random_state=seed + i).fit(np.asarray(col, dtype=float))
+            out[v.name] = disc.predict(np.asarray(col, dtype=float))
+    return out
+
+
+def select_task_features(features: dict[str, np.ndarray], hand: str, seed: int = 0) -> list[str]:
+    """Algorithm VI.1 step 1: HITON-MB + SVM backward wrapper on the discretised features."""
+    import pandas as pd
+
+    variables = feature_variables(hand, target="T")
+    codes = _codes(features, variables, seed)
+    table = pd.DataFrame(codes)
+    picked = select_features(table, "T", random_state=seed)
+    if not picked:  # HITON found no dependence at all: keep the single most informative feature
+        from sklearn.metrics import mutual_info_score
+
+        mi = {c: mutual_info_score(table["T"], table[c]) for c in table.columns if c != "T"}
+        picked = [max(mi, key=mi.get)]
+    return [v.name for v in variables if v.name in picked]  # Fig. 9 order
+
+
+def train_task_network(features: dict[str, np.ndarray], hand: str, selected: Sequence[str] | None = None,
+                       seed: int = 0) -> TaskNetwork:
+    """A TaskNetwork over the selected features (all of Fig. 9 if None) and the binary task T."""
+    variables = feature_variables(hand, target="T")
+    keep = set(selected) if selected is not None else {v.name for v in variables}
+    chosen = [v for v in variables if v.name in keep or v.name == "T"]
+    table = {v.name: features[v.name] for v in chosen}
+    return TaskNetwork(chosen, "T", random_state=seed).fit(table)
+
+
+@dataclass
+class HandModels:
+    """The task networks of one hand, by task, with the features each selected."""
+
+    hand: str
+    networks: dict[str, TaskNetwork] = field(default_factory=dict)
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        """The tasks modelled."""
+        return tuple(self.networks)
+
+    def save(self, folder: str | Path) -> None:
+        """Each network into folder/<task>/."""
+        for task, net in self.networks.items():
+            net.save(Path(folder) / task)
+
+    @classmethod
+    def load(cls, folder: str | Path, hand: str, tasks: Sequence[str] = TASKS) -> "HandModels":
+        """The networks saved by `save` (CorruptFileError if one is missing or broken)."""
+        folder = Path(folder)
+        nets = {}
+        for task in tasks:
+            if not (folder / task).is_dir():
+                raise CorruptFileError(f"no {hand} network for task {task!r} in {folder.name}")
+            nets[task] = TaskNetwork.load(folder / task)
+        return cls(hand, nets)
+
+
+def _demo_entries(table: pa.Table, tasks: Sequence[str], seed: int) -> list[dict]:
+    """Held-out human grasps, up to MAX_DEMOS_PER_TASK per task, as plain data.
+
+    A grasp the tutor marked for several tasks shows no single intention (the paper's conclusion notes
+    this ambiguity of static grasps), so demonstrations are drawn from grasps that afford their task
+    only; a task with fewer than 10 such grasps falls back to all of its positives.
+    """
+    rng = np.random.default_rng(seed)
+    rows = table.to_pylist()
+    out = []
+    for task in tasks:
+        pos = [r for r in rows if r[task_column(task)]]
+        only = [r for r in pos if not any(r[task_column(t)] for t in tasks if t != task)]
+        pos = only if len(only) >= 10 else pos
+        for k in rng.permutation(len(pos))[:MAX_DEMOS_PER_TASK]:
+            r = pos[int(k)]
+            out.append({
+                "task": task, "grasp_id": r["grasp_id"], "object_class": r["object_class"],
+                "object_seed": int(r["object_seed"]), "object_params": json.loads(r["object_params"]),
+                "object_T_palm_trigger": list(r["object_T_palm_trigger"]),
+                "preshape": json.loads(r["hypothesis"])["preshape"],
+            })
+    return out
+
+
+def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] = HAND_NAMES,
+                 tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True) -> dict:
+    """Train every (hand, task) network from the database and write them with a manifest; returns it."""
+    for h in hands:
+        check_name("hand", h, HAND_NAMES)
+    out_dir = Path(out_dir)
+    manifest: dict = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "hands": {}}
+    bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
+    for hand in hands:
+        table = load_table(db_dir, hand, stable_only=True, labelled_only=True)
+        ids = table.column("grasp_id").to_pylist()
+        hold = held_out(ids, seed=seed) if hand == "human" else np.zeros(len(ids), bool)
+        train_table = table.filter(pa.array(~hold))
+        entry = {"database": table.schema.metadata.get(b"taskgrasp_fingerprint", b"").decode()
+                 if table.schema.metadata else "", "n_labelled": len(ids), "n_train": int((~hold).sum()),
+                 "tasks": {}}
+        models, full = HandModels(hand), HandModels(hand)
+        for task in tasks:
+            bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample")
+            feats = table_features(bal, hand, task)
+            selected = select_task_features(feats, hand, seed=seed)
+            models.networks[task] = train_task_network(feats, hand, selected, seed=seed)
+            full.networks[task] = train_task_network(feats, hand, None, seed=seed)
+            entry["tasks"][task] = {"n": int(len(bal)), "selected": selected,
+                                    "arcs": [list(a) for a in models.networks[task].arcs],
+                                    "full_arcs": [list(a) for a in full.networks[task].arcs]}
+            bar.update()
+        models.save(out_dir / hand / "select")
+        full.save(out_dir / hand / "full")
+        if hand == "human":
+            demos = _demo_entries(table.filter(pa.array(hold)), tasks, seed)
+            atomic_write_text(out_dir / DEMOS, json.dumps(demos))
+            entry["n_demos"] = len(demos)
+        manifest["hands"][hand] = entry
+    bar.close()
+    atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1))
+    return manifest
+
+
+def load_demos(models_dir: str | Path) -> list:
+    """The held-out human demonstrations saved beside the models, as `envs.imitation.DemoGrasp`s."""
+    from taskgrasp_skill.envs.imitation import DemoGrasp
+
+    path = Path(models_dir) / DEMOS
+    try:
+        entries = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise CorruptFileError(f"cannot read demonstrations {path.name}: {exc}") from exc
+    try:
+        return [DemoGrasp(e["task"], e["object_class"], e["object_seed"], e["object_params"],
+                          np.asarray(e["object_T_palm_trigger"], float).reshape(4, 4), e["preshape"],
+                          e["grasp_id"]) for e in entries]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CorruptFileError(f"demonstrations {path.name} are malformed: {exc}") from exc
+
+
+def default_models_dir() -> Path:
+    """The trained models that ship with the package."""
+    return Path(__file__).parent / "models"
+

@@ -1,0 +1,261 @@
+"""Database generation: kill and resume, executors and worker counts agree, bad chunks, mismatches, labels."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from taskgrasp_skill.cli import main
+from taskgrasp_skill.database import (
+    DatabaseBusyError,
+    DatabaseMismatchError,
+    LabelOverride,
+    generate,
+    list_chunks,
+    load_table,
+    read_label_file,
+    resolve_tutor,
+)
+from taskgrasp_skill.database.generate import _Lock
+from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, UnknownNameError
+from taskgrasp_skill.tutor import default_tutor
+
+N = 150  # sdh trials of the reference run: 6 chunks of 25 (the default 25 trials per instance)
+CHUNK = 25
+
+
+def _rows(table):
+    """Rows without timing, NaN made comparable (a trial's record must not depend on how it was run)."""
+    out = []
+    for r in table.drop(["seconds"]).to_pylist():
+        out.append({k: ("nan" if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()})
+    return out
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted in-process run (one worker) of sdh trials 0..N-1."""
+    out = tmp_path_factory.mktemp("reference")
+    report = generate(out, ["sdh"], trials=N, workers=1, tutor=default_tutor(0), chunk_size=CHUNK, progress=False)
+    assert report.hands["sdh"].chunks_written == N // CHUNK
+    return out, _rows(load_table(out, "sdh", stable_only=False))
+
+
+def _children(pid):
+    try:
+        return Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except FileNotFoundError:
+        return []
+
+
+def _alive(pid):
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_kill_and_resume_with_two_workers_equals_one_worker(reference, tmp_path):
+    ref_dir, ref_rows = reference
+    out = tmp_path / "db"
+    cmd = [sys.executable, "-m", "taskgrasp_skill", "generate", "--hand", "sdh", "--trials", str(N),
+           "--workers", "2", "--chunk-size", str(CHUNK), "--out", str(out), "--quiet"]
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
+    workers: set[str] = set()
+    deadline = time.monotonic() + 60
+    try:
+        while not list_chunks(out / "sdh"):
+            workers.update(_children(proc.pid))
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "no chunk written within 60 s"
+            time.sleep(0.02)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        proc.stderr.close()
+    done = list_chunks(out / "sdh")
+    assert 1 <= len(done) < N // CHUNK, "the kill must land between the first chunk and the end"
+    assert workers, "the pool's worker processes were not seen"
+    deadline = time.monotonic() + 10
+    while any(_alive(int(p)) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(int(p)) for p in workers), "worker processes outlived the killed generate"
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert f"{len(done)} already done, {N // CHUNK - len(done)} written" in result.stdout
+    assert not [p.name for p in (out / "sdh").iterdir() if p.name.endswith(".tmp")]
+    table = load_table(out, "sdh", stable_only=False)
+    assert table.column("grasp_id").to_pylist() == [f"sdh-{t:08d}" for t in range(N)]
+    assert _rows(table) == ref_rows  # killed + resumed on 2 workers == uninterrupted on 1
+    assert [(a, b) for a, b, _ in list_chunks(out / "sdh")] == [(a, a + CHUNK - 1) for a in range(0, N, CHUNK)]
+    # a third run finds nothing to do
+    again = generate(out, ["sdh"], trials=N, workers=2, tutor=default_tutor(0), progress=False)
+    assert again.hands["sdh"].chunks_written == 0 and again.hands["sdh"].chunks_existing == N // CHUNK
+
+
+def test_ray_executor_equals_process_executor(reference, tmp_path):
+    pytest.importorskip("ray")
+    _, ref_rows = reference
+    report = generate(tmp_path, ["sdh"], trials=2 * CHUNK, workers=2, tutor=default_tutor(0), chunk_size=CHUNK,
+                      executor="ray", progress=False)
+    assert report.hands["sdh"].chunks_written == 2
+    assert _rows(load_table(tmp_path, "sdh", stable_only=False)) == ref_rows[: 2 * CHUNK]
+
+
+def test_bad_chunks_are_reported_and_regenerated(reference, tmp_path):
+    ref_dir, ref_rows = reference
+    shutil.copytree(ref_dir / "sdh", tmp_path / "sdh")
+    chunks = [p for _, _, p in list_chunks(tmp_path / "sdh")]
+    data = chunks[1].read_bytes()
+    chunks[1].write_bytes(data[: len(data) // 3])  # truncated
+    chunks[4].write_bytes(b"PAR1" + os.urandom(2000))  # garbage
+    (tmp_path / "sdh" / f".{chunks[2].name}.abc.tmp").write_bytes(b"half")  # left by a killed write
+    with pytest.raises(CorruptFileError):
+        load_table(tmp_path, "sdh")
+    report = generate(tmp_path, ["sdh"], trials=N, workers=1, tutor=default_tutor(0), progress=False)
+    rep = report.hands["sdh"]
+    assert rep.chunks_written == 2 and rep.chunks_existing == N // CHUNK - 2
+    assert len(rep.bad_chunks) == 2
+    assert any(chunks[1].name in b for b in rep.bad_chunks) and any(chunks[4].name in b for b in rep.bad_chunks)
+    assert "regenerated" in report.summary()
+    assert not [p for p in (tmp_path / "sdh").iterdir() if p.name.endswith(".tmp")]
+    assert _rows(load_table(tmp_path, "sdh", stable_only=False)) == ref_rows
+
+
+def test_extending_a_database_supersedes_its_short_last_chunk(reference, tmp_path):
+    _, ref_rows = reference
+    generate(tmp_path, ["sdh"], trials=30, workers=1, tutor=default_tutor(0), chunk_size=CHUNK, progress=False)
+    assert [(a, b) for a, b, _ in list_chunks(tmp_path / "sdh")] == [(0, 24), (25, 29)]
+    report = generate(tmp_path, ["sdh"], trials=2 * CHUNK, workers=1, tutor=default_tutor(0), progress=False)
+    assert report.hands["sdh"].removed == ["chunk-00000025-00000029.parquet"]
+    assert [(a, b) for a, b, _ in list_chunks(tmp_path / "sdh")] == [(0, 24), (25, 49)]
+    assert _rows(load_table(tmp_path, "sdh", stable_only=False)) == ref_rows[: 2 * CHUNK]
+    # asking for fewer trials than stored runs nothing and keeps everything
+    report = generate(tmp_path, ["sdh"], trials=10, workers=1, tutor=default_tutor(0), progress=False)
+    assert report.hands["sdh"].chunks_written == 0
+    assert load_table(tmp_path, "sdh", stable_only=False).num_rows == 2 * CHUNK
+
+
+def test_other_settings_are_refused_unless_overwrite(reference, tmp_path, capsys):
+    ref_dir, ref_rows = reference
+    shutil.copytree(ref_dir / "sdh", tmp_path / "sdh")
+    from taskgrasp_skill.trials import TrialConfig
+
+    with pytest.raises(DatabaseMismatchError, match=r"trial_config\.base_seed: 0 != 3.*--overwrite"):
+        generate(tmp_path, ["sdh"], trials=N, config=TrialConfig(base_seed=3), tutor=default_tutor(3),
+                 progress=False)
+    with pytest.raises(DatabaseMismatchError, match=r"tutor\.noise"):
+        generate(tmp_path, ["sdh"], trials=N, tutor=default_tutor(0, noise=False), progress=False)
+    with pytest.raises(DatabaseMismatchError, match="chunk_size: 25 != 50"):
+        generate(tmp_path, ["sdh"], trials=N, tutor=default_tutor(0), chunk_size=50, progress=False)
+    # the CLI reports it as an error with exit code 2, and leaves the database alone
+    assert main(["generate", "--hand", "sdh", "--trials", "25", "--seed", "3", "--out", str(tmp_path),
+                 "--quiet"]) == 2
+    assert "--overwrite" in capsys.readouterr().err
+    assert _rows(load_table(tmp_path, "sdh", stable_only=False)) == ref_rows
+    # --overwrite replaces it
+    assert main(["generate", "--hand", "sdh", "--trials", "25", "--seed", "3", "--workers", "1", "--out",
+                 str(tmp_path), "--quiet", "--overwrite"]) == 0
+    assert "sdh: 25 trials in 1 chunks" in capsys.readouterr().out
+    table = load_table(tmp_path, "sdh", stable_only=False)
+    assert table.num_rows == 25 and _rows(table) != ref_rows[:25]
+
+
+def test_label_file_overrides_the_tutor(reference, tmp_path):
+    _, ref_rows = reference
+    stable = [r for r in ref_rows[:CHUNK] if r["status"] == "stable"][:3]
+    a, b, c = (r["grasp_id"] for r in stable)
+    path = tmp_path / "labels.csv"
+    path.write_text(f"grasp_id,pouring,task_playing\n{a},1,0\n{b},,yes\n{c},false,\nsdh-99999999,1,1\n")
+    tutor = LabelOverride(default_tutor(0), path)
+    assert tutor.to_dict()["labels_file"] == "labels.csv" and tutor.to_dict()["overridden_grasps"] == 4
+    generate(tmp_path / "db", ["sdh"], trials=CHUNK, workers=1, tutor=tutor, chunk_size=CHUNK, progress=False)
+    rows = {r["grasp_id"]: r for r in _rows(load_table(tmp_path / "db", "sdh", stable_only=False))}
+    ref = {r["grasp_id"]: r for r in ref_rows[:CHUNK]}
+    expected = {a: {"task_pouring": True, "task_playing": False}, b: {"task_playing": True},
+                c: {"task_pouring": False}}
+    for gid, row in rows.items():
+        want = {**ref[gid], **expected.get(gid, {})}
+        assert row == want, gid
+    # the same through the CLI
+    assert main(["generate", "--hand", "sdh", "--trials", str(CHUNK), "--workers", "1", "--out",
+                 str(tmp_path / "cli"), "--labels", str(path), "--quiet"]) == 0
+    assert _rows(load_table(tmp_path / "cli", "sdh", stable_only=False)) == list(rows.values())
+
+
+def test_label_file_errors(tmp_path):
+    tasks = ("handover", "pouring")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("grasp_id,juggling\nsdh-00000001,1\n")
+    with pytest.raises(UnknownNameError, match="juggling"):
+        read_label_file(bad, tasks)
+    bad.write_text("grasp_id,pouring\nsdh-00000001,maybe\n")
+    with pytest.raises(CorruptFileError, match=r"row 2, column 'pouring'"):
+        read_label_file(bad, tasks)
+    bad.write_text("grasp_id,pouring\nsdh-00000001,1\nsdh-00000001,0\n")
+    with pytest.raises(CorruptFileError, match="appears 2 times"):
+        read_label_file(bad, tasks)
+    bad.write_text("id,pouring\nsdh-00000001,1\n")
+    with pytest.raises(CorruptFileError, match="no grasp_id column"):
+        read_label_file(bad, tasks)
+    garbage = tmp_path / "labels.parquet"
+    garbage.write_bytes(b"not parquet")
+    with pytest.raises(CorruptFileError, match="labels.parquet"):
+        read_label_file(garbage, tasks)
+    import pandas as pd
+
+    pd.DataFrame({"grasp_id": ["sdh-00000001"], "task_handover": [True]}).to_parquet(garbage)
+    assert read_label_file(garbage, tasks) == {"sdh-00000001": {"handover": True}}
+    (tmp_path / "labels.txt").write_text("grasp_id,pouring\n")
+    with pytest.raises(InvalidInputError, match=".csv or .parquet"):
+        read_label_file(tmp_path / "labels.txt", tasks)
+
+
+def test_bad_arguments_are_refused(tmp_path):
+    kw = dict(trials=25, workers=1, tutor=default_tutor(0), progress=False)
+    with pytest.raises(UnknownNameError, match="robotiq"):
+        generate(tmp_path, ["robotiq"], **kw)
+    with pytest.raises(UnknownNameError, match="dask"):
+        generate(tmp_path, ["sdh"], executor="dask", **kw)
+    with pytest.raises(InvalidInputError, match="multiple of trials_per_instance"):
+        generate(tmp_path, ["sdh"], chunk_size=30, **kw)
+    with pytest.raises(InvalidInputError, match="workers"):
+        generate(tmp_path, ["sdh"], **{**kw, "workers": 0})
+    with pytest.raises(InvalidInputError, match="trials"):
+        generate(tmp_path, ["sdh"], **{**kw, "trials": -5})
+    with pytest.raises(InvalidInputError, match="module:callable"):
+        resolve_tutor("taskgrasp_skill.tutor")
+    with pytest.raises(UnknownNameError, match="no_such_tutor"):
+        resolve_tutor("taskgrasp_skill.tutor:no_such_tutor")
+    with pytest.raises(InvalidInputError, match="tasks"):
+        generate(tmp_path, ["sdh"], **{**kw, "tutor": lambda r: {}})
+    assert not list(tmp_path.rglob("chunk-*"))
+    # the factory form: called with the seed
+    assert resolve_tutor("taskgrasp_skill.tutor:default_tutor", seed=4).to_dict() == default_tutor(4).to_dict()
+
+
+def test_concurrent_generate_is_refused(tmp_path):
+    lock = _Lock(tmp_path / "sdh")
+    try:
+        with pytest.raises(DatabaseBusyError, match="another process"):
+            generate(tmp_path, ["sdh"], trials=25, workers=1, tutor=default_tutor(0), progress=False)
+    finally:
+        lock.release()
+
+
+def test_generate_cli_help_documents_the_options():
+    result = subprocess.run([sys.executable, "-m", "taskgrasp_skill", "generate", "--help"], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 0
+    for option in ("--hand", "--trials", "--workers", "--out", "--executor", "--seed", "--chunk-size",
+                   "--overwrite", "--tutor", "--labels", "grasp_id"):
+        assert option in result.stdout

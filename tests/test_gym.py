@@ -1,0 +1,58 @@
+"""Gymnasium: check_env, registration in a fresh interpreter, vector envs, the skill as a macro action."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from taskgrasp_skill.train import default_models_dir
+
+pytestmark = pytest.mark.skipif(not (default_models_dir() / "manifest.json").exists(), reason="no shipped models")
+
+
+def test_check_env_passes():
+    from taskgrasp_skill.envs.gym import ImitationGymEnv
+
+    env = ImitationGymEnv("sdh", horizon=5)
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3)
+    again, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(obs, again)  # seeded resets are reproducible
+    assert info["task"] in ("handover", "pouring", "tool_use", "dish_washing", "playing")
+    env.close()
+
+
+def test_make_by_id_in_a_fresh_interpreter():
+    code = ("import gymnasium as gym; env = gym.make('taskgrasp_skill:taskgrasp/Imitation-v0', horizon=3); "
+            "obs, _ = env.reset(seed=0); print(obs.shape[0] == env.observation_space.shape[0])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
+    assert out.stdout.strip().endswith("True")
+
+
+def test_random_agent_in_sync_and_async_vector_envs():
+    # spawned workers start with an empty registry: the module:id form imports the package there
+    make = partial(gym.make, "taskgrasp_skill:taskgrasp/Imitation-v0", horizon=3)
+    for vec in (gym.vector.SyncVectorEnv([make, make]), gym.vector.AsyncVectorEnv([make, make], context="spawn")):
+        obs, _ = vec.reset(seed=0)
+        assert obs.shape == (2, vec.single_observation_space.shape[0])
+        for _ in range(3):
+            obs, rew, term, trunc, _ = vec.step(vec.action_space.sample())
+            assert np.all(np.isfinite(obs)) and rew.shape == (2,)
+        vec.close()
+
+
+def test_skill_as_one_macro_action_in_a_vector_env():
+    vec = gym.vector.SyncVectorEnv([lambda: gym.make("taskgrasp/ImitationSkill-v0")])
+    vec.reset(seed=5)
+    obs, rew, term, trunc, info = vec.step(np.array([1]))
+    assert term[0] and not trunc[0]
+    assert rew[0] in (0.0, 1.0)
+    outcome = info["outcome"]
+    assert float(outcome["success"][0]) == rew[0]
+    vec.close()

@@ -1,0 +1,106 @@
+"""The imitation loop end to end: episodes judged by physics and the tutor, rerun recordings, bad input."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+robosuite = pytest.importorskip("robosuite")
+
+import taskgrasp_skill.envs.imitation  # noqa: E402,F401
+from taskgrasp_skill.envs.imitation import TABLE_TOP  # noqa: E402
+from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, UnknownNameError  # noqa: E402
+from taskgrasp_skill.loop import run_episode  # noqa: E402
+from taskgrasp_skill.record import EpisodeRecorder, read_recording  # noqa: E402
+from taskgrasp_skill.skill import TaskGraspSkill  # noqa: E402
+from taskgrasp_skill.train import default_models_dir, load_demos  # noqa: E402
+from taskgrasp_skill.tutor import AFFORDING_CLASSES  # noqa: E402
+
+MODELS = default_models_dir()
+pytestmark = pytest.mark.skipif(not (MODELS / "manifest.json").exists(), reason="no shipped models")
+
+
+def _in_hand(env, body: int) -> bool:
+    """Hand-object contact read straight from MuJoCo's contact list."""
+    m, d = env.sim.model._model, env.sim.data._data
+    hand = set(int(g) for g in env.hand_geoms)
+    for c in d.contact[: d.ncon]:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if (g1 in hand and m.geom_bodyid[g2] == body) or (g2 in hand and m.geom_bodyid[g1] == body):
+            return True
+    return False
+
+
+@pytest.mark.parametrize("robot", ["sdh", "armar"])
+def test_episodes_report_what_physics_and_the_tutor_say(robot, tmp_path):
+    demos = load_demos(MODELS)
+    skill = TaskGraspSkill(robot, MODELS, seed=1)
+    rrd = tmp_path / f"{robot}.rrd"
+    outcomes = []
+    with EpisodeRecorder(rrd) as rec:
+        for ep in range(2):
+            env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=100 + ep)
+            out = run_episode(env, skill, ep, recorder=rec)
+            outcomes.append(out)
+            assert out.true_task == env.demo.task
+            assert sum(out.task_probabilities.values()) == pytest.approx(1.0)
+            assert out.inferred_task == max(out.task_probabilities, key=out.task_probabilities.get)
+            assert out.object_class in {o.instance.object_class for o in env.objects}
+            body = next(c.body for c in env.candidates() if c.name == out.chosen_object)
+            lifted = env.body_pose(body)[2, 3] - (TABLE_TOP + 0.5 * next(
+                c.instance.size[2] for c in env.candidates() if c.name == out.chosen_object))
+            assert out.held == (lifted > 0.045 and _in_hand(env, body))
+            if out.task_satisfied:
+                assert out.held and out.object_class in AFFORDING_CLASSES[out.true_task]
+            assert out.success == (out.held and out.task_satisfied)
+            assert out.seconds["total"] > 0
+            env.close()
+    summary = read_recording(rrd)
+    assert len(summary.episodes) == 2
+    paths = " ".join(summary.entity_paths)
+    assert "world" in paths and "plots/p_task" in paths and "outcome" in paths
+    for ep, out in enumerate(outcomes):
+        prefix = [e for e in summary.episodes if e.startswith(f"{ep:04d}")][0]
+        bars = summary.bar_chart(f"episodes/{prefix}/plots/p_task")
+        np.testing.assert_allclose(bars, list(out.task_probabilities.values()), atol=1e-6)
+        assert any(out.true_task in t for t in summary.texts(f"episodes/{prefix}/outcome"))
+
+
+def test_bad_input_is_refused(tmp_path):
+    demos = load_demos(MODELS)
+    with pytest.raises(UnknownNameError, match="sdh"):
+        robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="shadow", demos=demos)
+    with pytest.raises(UnknownNameError, match="handover"):
+        robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, task="juggling")
+    with pytest.raises(UnknownNameError):
+        TaskGraspSkill("shadow", MODELS)
+    skill = TaskGraspSkill("sdh", MODELS)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=3)
+    demo = dict(env.demo_observation)
+    demo["fcon"] = np.zeros(7)  # a robot-sized finger vector is no human demonstration
+    with pytest.raises(DimensionError, match="20"):
+        skill.observe(demo)
+    with pytest.raises(UnknownNameError):
+        skill.select_object(env.candidates(), "juggling")
+    env.close()
+    # models for another hand: armar's networks put where the SDH's belong
+    import shutil
+
+    fake = tmp_path / "models"
+    shutil.copytree(MODELS / "human", fake / "human")
+    shutil.copytree(MODELS / "armar", fake / "sdh")
+    with pytest.raises(InvalidInputError, match="another hand"):
+        TaskGraspSkill("sdh", fake)
+
+
+def test_demonstration_is_performed_in_physics():
+    demos = load_demos(MODELS)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=7)
+    obs = env.demo_observation
+    assert obs["contacts"], "the human hand did not touch the demonstration object"
+    assert {c.part for c in obs["contacts"]} <= set(obs["object"].parts)
+    # the perceived trigger pose is the demo's, in the demo object's frame
+    np.testing.assert_allclose(obs["object_T_palm_trigger"], env.demo.object_T_palm_trigger, atol=0.02)
+    assert mujoco.mj_name2id(env.sim.model._model, mujoco.mjtObj.mjOBJ_BODY, "demo_object_main") >= 0
+    env.close()

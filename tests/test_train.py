@@ -1,0 +1,74 @@
+"""Training: Algorithm VI.1 on a small database, reproducible from its seed; log_joint against enumeration."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from taskgrasp_skill.bn import TaskNetwork, Variable
+from taskgrasp_skill.database import generate
+from taskgrasp_skill.train import HandModels, held_out, load_demos, train_models
+
+
+@pytest.fixture(scope="module")
+def small_db(tmp_path_factory):
+    out = tmp_path_factory.mktemp("db")
+    generate(out, hands=["sdh"], trials=300, workers=1, progress=False)
+    return out
+
+
+def test_training_reproduces_from_the_recorded_seed(small_db, tmp_path):
+    a = train_models(small_db, tmp_path / "a", hands=["sdh"], seed=3, progress=False)
+    b = train_models(small_db, tmp_path / "b", hands=["sdh"], seed=3, progress=False)
+    assert a == b
+    for flavour in ("select", "full"):
+        for task_dir in sorted((tmp_path / "a" / "sdh" / flavour).iterdir()):
+            bif_a = (task_dir / "network.bif").read_text()
+            bif_b = (tmp_path / "b" / "sdh" / flavour / task_dir.name / "network.bif").read_text()
+            assert bif_a == bif_b
+    manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    assert manifest["seed"] == 3
+    models = HandModels.load(tmp_path / "a" / "sdh" / "select", "sdh")
+    for task, net in models.networks.items():
+        picked = manifest["hands"]["sdh"]["tasks"][task]["selected"]
+        assert set(net.variables_) == set(picked) | {"T"}  # each network is over its selected features
+
+
+def test_held_out_split_is_stable_and_sized():
+    ids = [f"human-{i:08d}" for i in range(5000)]
+    mask = held_out(ids, 0.2, seed=0)
+    assert mask.mean() == pytest.approx(0.2, abs=0.02)
+    np.testing.assert_array_equal(mask, held_out(ids, 0.2, seed=0))
+    assert not np.array_equal(mask, held_out(ids, 0.2, seed=1))
+
+
+def test_log_joint_equals_enumeration_of_the_joint():
+    """log p(e, T=t) of a small discrete network equals summing its CPT product by hand."""
+    rng = np.random.default_rng(0)
+    n = 3000
+    t = rng.integers(0, 2, n)
+    a = (t + rng.integers(0, 2, n)) % 3
+    b = np.where(rng.random(n) < 0.8, a, rng.integers(0, 3, n))
+    net = TaskNetwork([Variable.discrete("T", (0, 1)), Variable.discrete("A", (0, 1, 2)),
+                       Variable.discrete("B", (0, 1, 2))], "T", random_state=0).fit({"T": t, "A": a, "B": b})
+    bn = net.bn_
+    joint = np.zeros((2, 3, 3))
+    for tv in range(2):
+        for av in range(3):
+            for bv in range(3):
+                inst = {"T": tv, "A": av, "B": bv}
+                p = 1.0
+                for name in inst:
+                    cpt = bn.cpt(name)
+                    scope = {cpt.variable(k).name(): inst[cpt.variable(k).name()] for k in range(cpt.nbrDim())}
+                    p *= float(cpt[scope])
+                joint[tv, av, bv] = p
+    assert joint.sum() == pytest.approx(1.0)
+    for tv in (0, 1):
+        for bv in (0, 1, 2):
+            expect = np.log(joint[tv, :, bv].sum())
+            assert net.log_joint({"B": bv}, target_state=tv) == pytest.approx(expect, abs=1e-9)
+    # with continuous-free evidence the log-scale offset is zero; a missing value is marginalised
+    assert net.log_joint({"B": None}, target_state=1) == pytest.approx(np.log(joint[1].sum()), abs=1e-9)
