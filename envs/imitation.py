@@ -122,7 +122,7 @@ class TaskGraspImitation(ManipulationEnv):
         self.demos = list(demos or [])
         self.fixed_task = task
         self.physics = physics
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(seed)  # robosuite's base class re-creates it from the same seed
         self.human = get_hand("human")
         self.demo: DemoGrasp | None = None
         self.demo_frames: list[tuple[np.ndarray, np.ndarray]] = []
@@ -138,6 +138,7 @@ class TaskGraspImitation(ManipulationEnv):
             horizon=horizon,
             ignore_done=True,
             hard_reset=True,
+            seed=seed,
             **kwargs,
         )
 

@@ -67,8 +67,10 @@ def judge_grasp(env, candidate, plan) -> tuple[bool, str]:
                       fingertips=(obj_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
     rec.features = compute_features(candidate.instance, hand, contacts, rec.object_T_palm, g.object_T_palm,
                                     env.finger_q(), volume_samples(candidate.instance))
-    labels = Tutor(noise=None)(rec)
-    return bool(labels[env.demo.task]), ""
+    tutor = Tutor(noise=None)
+    task = env.demo.task
+    ok = bool(tutor(rec)[task])
+    return ok, "" if ok else f"the grasp does not afford {task} (tutor margin {tutor.margins(rec)[task]:.2f})"
 
 
 def run_episode(env, skill, episode: int = 0, recorder=None, noise: float = 0.0, constraints: bool = True,

@@ -284,7 +284,9 @@ class TaskGraspSkill:
             if not ik.success:
                 g.reason = "grasp pose out of reach"
                 continue
-            if world.configuration_collides(ik.q, np.asarray(pre.open), ignore_body=candidate.body):
+            if any(world.configuration_collides(ik.q, self.hand.synergy(s, pre.name), ignore_body=candidate.body)
+                   for s in (0.0, 0.5, 1.0)):
+                # open, half and fully closed: closing fingers must not sweep through the table either
                 g.reason = "the hand would hit the table or another object"
                 continue
             if world.configuration_collides(ik_pre.q, np.asarray(pre.open)):

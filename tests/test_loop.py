@@ -104,3 +104,19 @@ def test_demonstration_is_performed_in_physics():
     np.testing.assert_allclose(obs["object_T_palm_trigger"], env.demo.object_T_palm_trigger, atol=0.02)
     assert mujoco.mj_name2id(env.sim.model._model, mujoco.mjtObj.mjOBJ_BODY, "demo_object_main") >= 0
     env.close()
+
+
+def test_imitate_command_writes_a_recording(tmp_path, capsys):
+    from taskgrasp_skill.cli import main
+
+    rrd = tmp_path / "episode.rrd"
+    assert main(["imitate", "--robot", "sdh", "--episodes", "1", "--rrd", str(rrd), "--quiet",
+                 "--json", str(tmp_path / "out.json")]) == 0
+    text = capsys.readouterr().out
+    assert "goal inference" in text and "task success" in text
+    summary = read_recording(rrd)
+    assert len(summary.episodes) == 1
+    import json
+
+    outcome = json.loads((tmp_path / "out.json").read_text())["sdh"][0]
+    assert outcome["robot_hand"] == "sdh" and outcome["true_task"] in outcome["task_probabilities"]
