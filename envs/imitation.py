@@ -38,7 +38,7 @@ TABLE_SIZE = (0.8, 1.2, 0.05)
 TABLE_TOP = 0.8
 # Candidate slots on the table (x forward from the table centre, y to the robot's left), and the
 # demonstration corner, out of the robot's way.
-SLOTS = ((0.02, -0.30), (0.02, 0.0), (0.02, 0.30))
+SLOTS = ((0.02, -0.36), (0.02, 0.0), (0.02, 0.36))
 # The human demonstrates at a side table of its own, so its hand never disturbs the robot's objects. The
 # demonstration object is presented on a stand, held in the air: the database's human grasps come from
 # every direction around a free object, and a table top would block half of them.

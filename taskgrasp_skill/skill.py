@@ -23,7 +23,7 @@ import numpy as np
 from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld
 from taskgrasp_skill.envs.objects import ObjectInstance
 from taskgrasp_skill.envs.transforms import invert
-from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, UnknownNameError, check_name
+from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, SimulationError, UnknownNameError, check_name
 from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, features_for
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
 from taskgrasp_skill.kinematics import ArmKinematics
@@ -93,6 +93,9 @@ class GraspChoice:
     reason: str = ""
     q_pregrasp: np.ndarray | None = None
     q_grasp: np.ndarray | None = None
+    approach: list = field(default_factory=list)  # arm configurations along the straight approach
+    stable: bool = False  # held through lift and shake when simulated on the object model
+    full_log_score: float = -np.inf  # log p(o, a, c, T = 1) with the simulated grasp's features
 
 
 @dataclass
@@ -125,6 +128,7 @@ class TaskGraspSkill:
         models_dir: str | Path | None = None,
         n_hypotheses: int = 160,
         max_ik_attempts: int = 150,
+        n_simulated: int = 8,
         seed: int = 0,
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
@@ -138,6 +142,7 @@ class TaskGraspSkill:
         self.arm = ArmKinematics(self.hand)
         self.n_hypotheses = n_hypotheses
         self.max_ik_attempts = max_ik_attempts
+        self.n_simulated = n_simulated
         self.rng = np.random.default_rng(seed)
         self.evidence: dict[str, object] | None = None
         self.plan: Plan | None = None
@@ -259,13 +264,21 @@ class TaskGraspSkill:
         return out
 
     def select_grasp(self, candidate: Candidate, task: str, world: SkillWorld) -> tuple[list[GraspChoice], GraspChoice | None]:
-        """The best-ranked grasp the arm can reach without collision (IK + the world's collision query)."""
+        """The best grasp the arm can reach without collision, after simulating the reachable front-runners.
+
+        The ranking by p(a | o, t) on approach features alone cannot see the constraint features (free
+        volume, contact centre, grasped part), which only exist once the hand has closed. So, as the paper's
+        planner hypotheses come with their simulated object-grasp configuration, the first
+        `n_simulated` reachable hypotheses are closed and lift-tested on the object model in a floating
+        grasp world, and re-scored with every feature: p(o, a, c | t). The best stable one is chosen.
+        """
         ranked = self.rank_grasps(candidate, task)
         base_T_world = invert(world.robot_base_pose())
         q0 = world.arm_q()
         attempts = 0
+        reachable: list[GraspChoice] = []
         for g in ranked:
-            if attempts >= self.max_ik_attempts:
+            if attempts >= self.max_ik_attempts or len(reachable) >= self.n_simulated:
                 break
             pre = self.hand.preshape(g.hypothesis.preshape)
             world_T_grasp = candidate.world_T_object @ g.object_T_palm
@@ -292,9 +305,57 @@ class TaskGraspSkill:
             if world.configuration_collides(ik_pre.q, np.asarray(pre.open)):
                 g.reason = "the pregrasp pose collides"
                 continue
-            g.feasible, g.q_pregrasp, g.q_grasp = True, ik_pre.q, ik.q
-            return ranked, g
-        return ranked, None
+            path = self._approach_path(base_T_world @ world_T_grasp, ik_pre.q)
+            # the motion, not just its end points: the way to the pregrasp (joint interpolation) and the
+            # straight approach must not sweep the open hand through the table or the other objects
+            sweep = [(1 - s) * q0 + s * ik_pre.q for s in (0.25, 0.5, 0.75)] + path[:-1]
+            if any(world.configuration_collides(q, np.asarray(pre.open), ignore_body=candidate.body) for q in sweep):
+                g.reason = "the way there collides"
+                continue
+            g.feasible, g.q_pregrasp, g.q_grasp, g.approach = True, ik_pre.q, ik.q, path
+            reachable.append(g)
+        if not reachable:
+            return ranked, None
+        net = self._network(task)
+        sim = GraspWorld(self.hand, candidate.instance)
+        samples = volume_samples(candidate.instance)
+        for g in reachable:
+            self._simulate(sim, samples, candidate.instance, g, net)
+        stable = [g for g in reachable if g.stable]
+        best = max(stable, key=lambda g: g.full_log_score) if stable else reachable[0]
+        return ranked, best
+
+    def _approach_path(self, base_T_grasp: np.ndarray, q_pre: np.ndarray, n: int = 5) -> list[np.ndarray]:
+        """Joint configurations along the straight line from the pregrasp to the grasp pose (IK, warm-started)."""
+        out, q = [], q_pre
+        for s in np.linspace(0.0, 1.0, n + 1)[1:]:
+            T = base_T_grasp.copy()
+            T[:3, 3] -= (1.0 - s) * PREGRASP_BACKOFF * base_T_grasp[:3, 2]
+            q = self.arm.solve(T, q, restarts=0).q
+            out.append(q)
+        return out
+
+    def _simulate(self, sim: GraspWorld, samples: np.ndarray, obj: ObjectInstance, g: GraspChoice, net) -> None:
+        """Close the hand on the object model at the hypothesis' pose, lift-test it, score all its features."""
+        pre = self.hand.preshape(g.hypothesis.preshape)
+        sim.reset()
+        sim.set_fingers(np.asarray(pre.open))
+        sim.set_palm_pose(g.object_T_palm)
+        try:
+            sim.grasp(np.asarray(pre.closed), advance=g.advance)
+            contacts = sim.hand_object_contacts()
+            if not contacts:
+                g.reason = "closes on nothing in simulation"
+                return
+            object_T_palm = invert(sim.object_pose()) @ sim.palm_pose()
+            feats = compute_features(obj, self.hand, contacts, object_T_palm, g.object_T_palm, sim.finger_q(), samples)
+            g.stable = sim.lift_shake_hold().held
+        except SimulationError:
+            g.reason = "diverged in simulation"
+            return
+        g.full_log_score = net.log_joint({k: v for k, v in feats.items() if k in net.variables_}, target_state=1)
+        if not g.stable:
+            g.reason = "slips in simulation"
 
     # ---- acting ------------------------------------------------------------------------------
     def plan_episode(self, world: SkillWorld, goal: GoalEstimate | None = None) -> Plan:
@@ -316,13 +377,8 @@ class TaskGraspSkill:
         world_T_grasp = cand.world_T_object @ g.object_T_palm
         q_open, q_closed = np.asarray(pre.open), np.asarray(pre.closed)
         wps = [Waypoint(g.q_pregrasp, q_open, steps(1.6), "pregrasp")]
-        q = g.q_pregrasp
-        # straight approach: IK along the line, each solution seeding the next
-        for s in np.linspace(0.0, 1.0, 6)[1:]:
-            T = world_T_grasp.copy()
-            T[:3, 3] -= (1.0 - s) * PREGRASP_BACKOFF * world_T_grasp[:3, 2]
-            q = self.arm.solve(base_T_world @ T, q, restarts=0).q
-            wps.append(Waypoint(q, q_open, steps(0.2), "approach"))
+        wps += [Waypoint(q, q_open, steps(0.2), "approach") for q in g.approach]  # straight line, checked
+        q = g.approach[-1]
         squeeze = world_T_grasp.copy()
         squeeze[:3, 3] += g.advance * world_T_grasp[:3, 2]  # pull the object into the palm while closing
         q_sq = self.arm.solve(base_T_world @ squeeze, q, restarts=0).q
