@@ -24,8 +24,9 @@ def test_editable_layout_maps_the_top_level_folders():
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(out),
-                    str(REPO)], check=True, capture_output=True)
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
+                           str(out), str(REPO)], capture_output=True, text=True)
+    assert proc.returncode == 0, f"building the wheel failed:\n{proc.stderr[-2000:]}"
     return next(out.glob("taskgrasp_skill-*.whl"))
 
 
