@@ -308,8 +308,9 @@ class TaskGraspSkill:
             path = self._approach_path(base_T_world @ world_T_grasp, ik_pre.q)
             # the motion, not just its end points: the way to the pregrasp (joint interpolation) and the
             # straight approach must not sweep the open hand through the table or the other objects
-            sweep = [(1 - s) * q0 + s * ik_pre.q for s in (0.25, 0.5, 0.75)] + path[:-1]
-            if any(world.configuration_collides(q, np.asarray(pre.open), ignore_body=candidate.body) for q in sweep):
+            sweep = [(1 - s) * q0 + s * ik_pre.q for s in np.linspace(0.1, 0.9, 9)] + path[:-1]
+            # nothing may be touched on the way, the target included: only the final grasp pose may reach it
+            if any(world.configuration_collides(q, np.asarray(pre.open)) for q in sweep):
                 g.reason = "the way there collides"
                 continue
             g.feasible, g.q_pregrasp, g.q_grasp, g.approach = True, ik_pre.q, ik.q, path
