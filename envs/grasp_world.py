@@ -17,7 +17,7 @@ from taskgrasp_skill.envs.objects.base import ObjectInstance
 from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
 from taskgrasp_skill.envs.render import add_studio
 from taskgrasp_skill.envs.transforms import pose_to_matrix, matrix_to_pose, invert
-from taskgrasp_skill.exceptions import InvalidInputError, SimulationError
+from taskgrasp_skill.exceptions import SimulationError
 from taskgrasp_skill.hands import HandSpec, get_hand
 from taskgrasp_skill.hands.mjcf import add_hand
 
@@ -315,7 +315,7 @@ class GraspWorld:
         A trial stops early once the object has clearly left the hand.
         """
         test = test or HoldTest()
-        m, d = self.model, self.data
+        m = self.model
         dt = m.opt.timestep
         m.opt.gravity[:] = self.physics.gravity
         m.opt.noslip_iterations = self.physics.hold_noslip_iterations
@@ -418,12 +418,4 @@ def _site_matrix(data: mujoco.MjData, site: int) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = data.site_xmat[site].reshape(3, 3)
     T[:3, 3] = data.site_xpos[site]
-    return T
-
-
-def check_pose(T: np.ndarray, name: str = "pose") -> np.ndarray:
-    """Validate a 4x4 homogeneous transform."""
-    T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-        raise InvalidInputError(f"{name} must be a finite 4x4 homogeneous transform; got shape {T.shape}")
     return T

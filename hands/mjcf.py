@@ -126,9 +126,3 @@ def add_hand(
     if len(eq):
         root.append(eq)
     return body
-
-
-def link_names(spec: HandSpec) -> tuple[str, ...]:
-    """Names of the hand's bodies."""
-    return tuple(link.name for link in spec.links)
-

@@ -219,14 +219,6 @@ def coupled_range(c: Coupling, source: Joint) -> tuple[float, float]:
     return (min(a, b), max(a, b))
 
 
-def quat_from_axis_angle(axis: Vec3, angle: float) -> Quat:
-    """wxyz quaternion of a rotation by `angle` about `axis`."""
-    axis = np.asarray(axis, dtype=float)
-    axis = axis / np.linalg.norm(axis)
-    h = 0.5 * angle
-    return (float(np.cos(h)), *(float(v) for v in np.sin(h) * axis))
-
-
 def quat_from_matrix(R: np.ndarray) -> Quat:
     """wxyz quaternion of a rotation matrix."""
     from scipy.spatial.transform import Rotation

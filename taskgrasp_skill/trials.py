@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld, HoldTest
-from taskgrasp_skill.envs.objects import OBJECT_CLASSES, ObjectInstance, make_object
+from taskgrasp_skill.envs.objects import ObjectInstance, make_object
 from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
 from taskgrasp_skill.envs.transforms import invert, matrix_to_quat_wxyz
 from taskgrasp_skill.exceptions import SimulationError, check_name
