@@ -247,6 +247,7 @@ class GraspWorld:
         pulls an object into its palm in a power grasp (the weld makes the push compliant).
         """
         q_closed = self.hand.check_q(q_closed)
+        mujoco.mj_forward(self.model, self.data)  # after a teleport (set_palm_pose) the site poses are stale
         q_start = self.finger_q()
         n = int(round(duration / self.model.opt.timestep))
         start = self.palm_pose()

@@ -36,9 +36,18 @@ from taskgrasp_skill.hands.robosuite_gripper import gripper_name
 
 TABLE_SIZE = (0.8, 1.2, 0.05)
 TABLE_TOP = 0.8
-# Candidate slots on the table (x forward from the table centre, y to the robot's left), and the
-# demonstration corner, out of the robot's way.
-SLOTS = ((0.02, -0.36), (0.02, 0.0), (0.02, 0.36))
+# Candidate slots on the table (x forward from the table centre, y to the robot's left), within the
+# Panda's comfortable reach.
+SLOTS = ((-0.10, -0.27), (-0.10, 0.0), (-0.10, 0.27))
+# Each candidate stands on a riser (a display stand: blocks under its lowest parts, narrower than they
+# are), so a hand can close round it from the side as the database's grasps of free objects do: on the
+# bare table top the Panda's wrist and the lower fingers strike the table in every side grasp of a
+# 10 cm mug or a 3 cm hammer, and only top grasps remain, which block a mug's opening.
+RISER_HEIGHT = 0.08
+# The arm's start: robosuite's Panda home with the hand raised ~20 cm (palm 1.25 m high, pointing down),
+# clear of the objects on their risers.
+HOME_QPOS = (0.0, -0.3, 0.0, -2.52, 0.0, 2.34, 0.785)
+RISER_SCALE = 0.6  # a support's footprint relative to the part it carries
 # The human demonstrates at a side table of its own, so its hand never disturbs the robot's objects. The
 # demonstration object is presented on a stand, held in the air: the database's human grasps come from
 # every direction around a free object, and a table top would block half of them.
@@ -90,6 +99,24 @@ def controller_config(hand: str) -> dict:
         },
     }
 
+
+
+def riser_supports(inst: ObjectInstance) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The riser blocks under an object: (centre xy, half-sizes xy, top z) in its frame, bbox bottom at z = -h/2.
+
+    Bottles and mugs stand on a block under the body, the sedan on one under its body (the wheels hang
+    free), the hammer on two: under the head and under the last 3 cm of the handle (the rest is free).
+    """
+    bottom = -0.5 * inst.size[2]
+    out = []
+    for b in inst.boxes:
+        c, h = np.asarray(b.center), np.asarray(b.half_sizes)
+        if b.part in ("body",) or b.part.startswith("head"):
+            out.append((c[:2].copy(), RISER_SCALE * h[:2], c[2] - h[2]))
+        elif b.part == "handle" and inst.object_class == "hammer":
+            end = c[0] - h[0]  # the handle's free end (the head is at +x)
+            out.append((np.array([end + 0.015, c[1]]), np.array([0.012, RISER_SCALE * h[1]]), c[2] - h[2]))
+    return [(xy, half, top) for xy, half, top in out if top - bottom < 0.03]  # only parts near the bottom
 
 class TaskGraspImitation(ManipulationEnv):
     """Table, candidate objects, Panda + robot hand, and a human hand that demonstrates a hidden task."""
@@ -145,6 +172,7 @@ class TaskGraspImitation(ManipulationEnv):
     # ---- model ---------------------------------------------------------------------------------
     def _load_model(self):
         super()._load_model()
+        self.robots[0].init_qpos = np.array(HOME_QPOS)
         robot = self.robots[0].robot_model
         robot.set_base_xpos(robot.base_xpos_offset["table"](TABLE_SIZE[0]))
         arena = TableArena(table_full_size=TABLE_SIZE, table_friction=(1.0, 5e-3, 1e-4),
@@ -152,6 +180,7 @@ class TaskGraspImitation(ManipulationEnv):
         arena.set_origin([0, 0, 0])
         seeds = self.rng.integers(0, 10_000, size=len(self.object_classes))
         self.instances = [make_object(c, int(s)) for c, s in zip(self.object_classes, seeds)]
+        self.yaws = self.rng.uniform(-0.4, 0.4, size=len(self.instances))
         self.objects = [TaskGraspObject(f"{c}{i}", inst) for i, (c, inst) in enumerate(zip(self.object_classes,
                                                                                           self.instances))]
         self.demo = self._draw_demo()
@@ -172,6 +201,15 @@ class TaskGraspImitation(ManipulationEnv):
             ET.SubElement(world, "geom", name="demo_stand", type="cylinder", pos=f"{cx} {cy} {(TABLE_TOP + low) / 2}",
                           size=f"0.008 {(low - TABLE_TOP) / 2}", rgba="0.5 0.5 0.55 1", contype="0", conaffinity="0")
             ET.SubElement(world, "body", name="demo_anchor", mocap="true", pos=f"{cx} {cy} {z}")
+        for i, (inst, (x, y), yaw) in enumerate(zip(self.instances, SLOTS, self.yaws)):
+            c, sn = np.cos(yaw), np.sin(yaw)
+            for k, (xy, half, top) in enumerate(riser_supports(inst)):
+                height = RISER_HEIGHT + top + 0.5 * inst.size[2]
+                cx, cy = x + c * xy[0] - sn * xy[1], y + sn * xy[0] + c * xy[1]
+                ET.SubElement(world, "geom", name=f"riser{i}_{k}", type="box",
+                              pos=f"{cx} {cy} {TABLE_TOP + 0.5 * height}", quat=f"{np.cos(yaw / 2)} 0 0 {np.sin(yaw / 2)}",
+                              size=f"{half[0]} {half[1]} {0.5 * height}", rgba="0.55 0.57 0.6 1",
+                              friction="1 0.005 0.0001")
         add_hand(root, world, self.human, "floating", HUMAN, self.physics, pos=(0.5, 0.8, 1.6))
         for el in world:
             self.model.worldbody.append(el)
@@ -251,11 +289,10 @@ class TaskGraspImitation(ManipulationEnv):
     def _reset_internal(self):
         super()._reset_internal()
         d = self.sim.data._data
-        for obj, (x, y) in zip(self.objects, SLOTS):
+        for obj, (x, y), yaw in zip(self.objects, SLOTS, self.yaws):
             inst = obj.instance
-            yaw = float(self.rng.uniform(-0.4, 0.4))
             quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-            pos = (x, y, TABLE_TOP + 0.5 * inst.size[2] + 0.001)
+            pos = (x, y, TABLE_TOP + RISER_HEIGHT + 0.5 * inst.size[2] + 0.001)
             self.sim.data.set_joint_qpos(obj.joints[0], np.r_[pos, quat])
         if self.demo:
             inst = self.demo_instance
@@ -462,6 +499,6 @@ class TaskGraspImitation(ManipulationEnv):
     def _check_success(self):
         d = self.sim.data._data
         for b in self.object_body_ids:
-            if d.xpos[b][2] > TABLE_TOP + 0.05 + 0.5 * 0.03 and self.contacts_with(b, self.hand_geoms):
+            if d.xpos[b][2] > TABLE_TOP + RISER_HEIGHT + 0.05 + 0.5 * 0.03 and self.contacts_with(b, self.hand_geoms):
                 return True
         return False

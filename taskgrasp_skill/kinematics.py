@@ -50,6 +50,13 @@ class ArmKinematics:
         self.data = self.model.createData()
         self.lower = self.model.lowerPositionLimit.copy()
         self.upper = self.model.upperPositionLimit.copy()
+        # reach bound: the shoulder (joint 2's origin, fixed in the base frame) to the palm origin through
+        # the chain's rigid segments; no configuration puts the palm farther (triangle inequality)
+        pin.forwardKinematics(self.model, self.data, pin.neutral(self.model))
+        self._shoulder = self.data.oMi[2].translation.copy()
+        chain = range(3, self.model.frames[self.palm].parentJoint + 1)
+        self.reach = float(sum(np.linalg.norm(self.model.jointPlacements[j].translation) for j in chain)
+                           + np.linalg.norm(self.model.frames[self.palm].placement.translation))
 
     @property
     def nq(self) -> int:
@@ -63,6 +70,10 @@ class ArmKinematics:
         if not np.all(np.isfinite(q)):
             raise NonFiniteError("arm configuration holds NaN or inf")
         return q
+
+    def within_reach(self, base_T_palm: np.ndarray) -> bool:
+        """A necessary condition for IK: the palm's target position lies within the arm's reach bound."""
+        return bool(np.linalg.norm(np.asarray(base_T_palm)[:3, 3] - self._shoulder) <= self.reach)
 
     def palm_pose(self, q: np.ndarray) -> np.ndarray:
         """base_T_palm (4x4) at arm joints q."""

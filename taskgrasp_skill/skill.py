@@ -96,6 +96,8 @@ class GraspChoice:
     approach: list = field(default_factory=list)  # arm configurations along the straight approach
     stable: bool = False  # held through lift and shake when simulated on the object model
     full_log_score: float = -np.inf  # log p(o, a, c, T = 1) with the simulated grasp's features
+    affordance: float = -1.0  # p(T = 1 | o, a, c) with the simulated grasp's features (-1: not simulated)
+    features: dict | None = None  # the simulated grasp's Fig. 9 features
 
 
 @dataclass
@@ -128,7 +130,7 @@ class TaskGraspSkill:
         models_dir: str | Path | None = None,
         n_hypotheses: int = 160,
         max_ik_attempts: int = 150,
-        n_simulated: int = 8,
+        n_simulated: int = 12,
         seed: int = 0,
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
@@ -264,57 +266,39 @@ class TaskGraspSkill:
         return out
 
     def select_grasp(self, candidate: Candidate, task: str, world: SkillWorld) -> tuple[list[GraspChoice], GraspChoice | None]:
-        """The best grasp the arm can reach without collision, after simulating the reachable front-runners.
+        """The grasp most likely to afford the task that the arm reaches without collision and that holds.
 
         The ranking by p(a | o, t) on approach features alone cannot see the constraint features (free
         volume, contact centre, grasped part), which only exist once the hand has closed. So, as the paper's
-        planner hypotheses come with their simulated object-grasp configuration, the first
-        `n_simulated` reachable hypotheses are closed and lift-tested on the object model in a floating
-        grasp world, and re-scored with every feature: p(o, a, c | t). The best stable one is chosen.
+        planner hypotheses come with their simulated object-grasp configuration, the first `n_simulated`
+        reachable hypotheses (IK and collision checks of the whole motion, in ranking order) are closed
+        and lift-tested on the object model in a floating grasp world and scored with every feature: the
+        affordance p(T = 1 | o, a, c). The chosen grasp is the stable one of highest affordance.
         """
         ranked = self.rank_grasps(candidate, task)
         base_T_world = invert(world.robot_base_pose())
         q0 = world.arm_q()
-        attempts = 0
+        world_T_base = world.robot_base_pose()
+        towards = candidate.world_T_object[:2, 3] - world_T_base[:2, 3]
+        towards /= max(np.linalg.norm(towards), 1e-9)
         reachable: list[GraspChoice] = []
+        attempts = 0
         for g in ranked:
             if attempts >= self.max_ik_attempts or len(reachable) >= self.n_simulated:
                 break
-            pre = self.hand.preshape(g.hypothesis.preshape)
-            world_T_grasp = candidate.world_T_object @ g.object_T_palm
-            # cheap geometric screen before any IK: a palm moving upwards comes from under the table
-            if world_T_grasp[2, 2] > 0.5:
+            z = (candidate.world_T_object @ g.object_T_palm)[:3, 2]
+            # cheap geometric screens before any IK: a palm moving upwards comes from under the table; a
+            # sideways approach that does not point away from the robot needs the arm to reach round the
+            # object (the Panda cannot: IK fails on nearly all of them, at ~30 ms each)
+            if z[2] > 0.5:
                 g.reason = "approach from below the table"
                 continue
+            if np.linalg.norm(z[:2]) > 0.6 and float(z[:2] @ towards) < 0.3 * np.linalg.norm(z[:2]):
+                g.reason = "sideways approach from beyond the object"
+                continue
             attempts += 1
-            world_T_pre = world_T_grasp.copy()
-            world_T_pre[:3, 3] -= PREGRASP_BACKOFF * world_T_grasp[:3, 2]
-            ik_pre = self.arm.solve(base_T_world @ world_T_pre, q0, seed=attempts)
-            if not ik_pre.success:
-                g.reason = "pregrasp pose out of reach"
-                continue
-            ik = self.arm.solve(base_T_world @ world_T_grasp, ik_pre.q, restarts=0)
-            if not ik.success:
-                g.reason = "grasp pose out of reach"
-                continue
-            if any(world.configuration_collides(ik.q, self.hand.synergy(s, pre.name), ignore_body=candidate.body)
-                   for s in (0.0, 0.5, 1.0)):
-                # open, half and fully closed: closing fingers must not sweep through the table either
-                g.reason = "the hand would hit the table or another object"
-                continue
-            if world.configuration_collides(ik_pre.q, np.asarray(pre.open)):
-                g.reason = "the pregrasp pose collides"
-                continue
-            path = self._approach_path(base_T_world @ world_T_grasp, ik_pre.q)
-            # the motion, not just its end points: the way to the pregrasp (joint interpolation) and the
-            # straight approach must not sweep the open hand through the table or the other objects
-            sweep = [(1 - s) * q0 + s * ik_pre.q for s in np.linspace(0.1, 0.9, 9)] + path[:-1]
-            # nothing may be touched on the way, the target included: only the final grasp pose may reach it
-            if any(world.configuration_collides(q, np.asarray(pre.open)) for q in sweep):
-                g.reason = "the way there collides"
-                continue
-            g.feasible, g.q_pregrasp, g.q_grasp, g.approach = True, ik_pre.q, ik.q, path
-            reachable.append(g)
+            if self._reach(candidate, g, base_T_world, q0, world, attempts):
+                reachable.append(g)
         if not reachable:
             return ranked, None
         net = self._network(task)
@@ -322,9 +306,45 @@ class TaskGraspSkill:
         samples = volume_samples(candidate.instance)
         for g in reachable:
             self._simulate(sim, samples, candidate.instance, g, net)
-        stable = [g for g in reachable if g.stable]
-        best = max(stable, key=lambda g: g.full_log_score) if stable else reachable[0]
+        best = min(reachable, key=lambda g: (not g.stable, -g.affordance, -g.log_score))
         return ranked, best
+
+    def _reach(self, candidate: Candidate, g: GraspChoice, base_T_world: np.ndarray, q0: np.ndarray,
+               world: SkillWorld, attempt: int) -> bool:
+        """IK to the pregrasp and grasp poses and collision checks of the whole motion; fills in `g`."""
+        pre = self.hand.preshape(g.hypothesis.preshape)
+        world_T_grasp = candidate.world_T_object @ g.object_T_palm
+        world_T_pre = world_T_grasp.copy()
+        world_T_pre[:3, 3] -= PREGRASP_BACKOFF * world_T_grasp[:3, 2]
+        if not self.arm.within_reach(base_T_world @ world_T_pre):
+            g.reason = "pregrasp pose beyond the arm's reach"
+            return False
+        ik_pre = self.arm.solve(base_T_world @ world_T_pre, q0, seed=attempt + 1)
+        if not ik_pre.success:
+            g.reason = "pregrasp pose out of reach"
+            return False
+        ik = self.arm.solve(base_T_world @ world_T_grasp, ik_pre.q, restarts=0)
+        if not ik.success:
+            g.reason = "grasp pose out of reach"
+            return False
+        if any(world.configuration_collides(ik.q, self.hand.synergy(s, pre.name), ignore_body=candidate.body)
+               for s in (0.0, 0.5, 1.0)):
+            # open, half and fully closed: closing fingers must not sweep through the table either
+            g.reason = "the hand would hit the table or another object"
+            return False
+        if world.configuration_collides(ik_pre.q, np.asarray(pre.open)):
+            g.reason = "the pregrasp pose collides"
+            return False
+        path = self._approach_path(base_T_world @ world_T_grasp, ik_pre.q)
+        # the motion, not just its end points: the way to the pregrasp (joint interpolation) and the
+        # straight approach must not sweep the open hand through the table or the other objects
+        sweep = [(1 - s) * q0 + s * ik_pre.q for s in np.linspace(0.1, 0.9, 9)] + path[:-1]
+        # nothing may be touched on the way, the target included: only the final grasp pose may reach it
+        if any(world.configuration_collides(q, np.asarray(pre.open)) for q in sweep):
+            g.reason = "the way there collides"
+            return False
+        g.feasible, g.q_pregrasp, g.q_grasp, g.approach = True, ik_pre.q, ik.q, path
+        return True
 
     def _approach_path(self, base_T_grasp: np.ndarray, q_pre: np.ndarray, n: int = 5) -> list[np.ndarray]:
         """Joint configurations along the straight line from the pregrasp to the grasp pose (IK, warm-started)."""
@@ -354,7 +374,10 @@ class TaskGraspSkill:
         except SimulationError:
             g.reason = "diverged in simulation"
             return
-        g.full_log_score = net.log_joint({k: v for k, v in feats.items() if k in net.variables_}, target_state=1)
+        ev = {k: v for k, v in feats.items() if k in net.variables_ and k != net.target}
+        g.full_log_score = net.log_joint(ev, target_state=1)
+        g.affordance = float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
+        g.features = feats
         if not g.stable:
             g.reason = "slips in simulation"
 

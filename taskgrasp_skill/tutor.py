@@ -13,11 +13,17 @@ The rules (object frame; `opening` is the bottle's cap top or the mug's rim cent
   free volume `fvol` is at least 0.72 (contacts cover little of it).
 - **pouring**: bottle or mug; no contact and no fingertip within the opening's radius + 1 cm of its axis near
   the rim, and no part of the hand (palm origin, fingertips) above the opening within radius + 1.5 cm: the
-  opening is neither covered nor blocked from above.
+  opening is neither covered nor blocked from above; and the object is held at its middle or above (the
+  contacts' centre above the lower third, `coc` z >= -h/6 for height h), so the wrist can tilt it.
 - **tool_use**: hammer; no contact on the head, and the contacts' centre at least 6 cm from the head.
 - **dish_washing** (after the paper's Fig. 2: the object is held firmly low and out of the way while the other
-  hand scrubs it): bottle or mug; the opening free as for pouring, the contacts' centre below the object's
-  middle, and `fvol` at least 0.75 (enough surface left to scrub).
+  hand scrubs it): bottle or mug; the opening free as for pouring, the contacts' centre in the lower third
+  (`coc` z < -h/6), and a firm, enveloping grip for the wet object, `fvol` below 0.72 (the upper part
+  stays free to scrub).
+
+The thresholds make dish washing exclusive of pouring (held low vs. held at the middle or above) and of
+handover (a firm grip vs. a free surface for the second hand), so a demonstration can show one intention;
+pouring and handover, or handover and tool use or playing, may share a grasp, as the paper's labels did.
 - **playing**: sedan; the hand comes from above (`npos` z >= 0.5), no wheel is touched (the car must roll),
   and for five-fingered hands the line from thumb tip to index tip runs along the driving direction
   (|cos| >= 0.7 with the car's +x).
@@ -94,7 +100,8 @@ Rule = Callable[[GraspView], tuple[bool, float]]
 # fvol thresholds: contacts cover a 3 cm neighbourhood each, so a firm power grasp leaves fvol ~0.7 and a
 # light fingertip grasp ~0.9 (median 0.8 over planned stable grasps).
 HANDOVER_FVOL = 0.72
-WASHING_FVOL = 0.75
+WASHING_FVOL = HANDOVER_FVOL  # a firm grip leaves less free than a handover needs: the two never share a grasp
+LOW = 1.0 / 6.0  # held low: the contacts' centre in the object's lower third (coc z < -LOW * height)
 
 
 def _opening_clearance(g: GraspView) -> float:
@@ -134,8 +141,10 @@ def pouring(g: GraspView) -> tuple[bool, float]:
     """A bottle or mug whose opening is neither covered nor blocked from above."""
     if g.object_class not in ("bottle", "mug"):
         return False, -np.inf  # the class cannot afford the task: no tutor hesitates
-    clearance = _opening_clearance(g)
-    return clearance >= 0.0, clearance / 0.02
+    m_open = _opening_clearance(g) / 0.02
+    m_high = (float(g.feature("coc")[2]) / g.obj.size[2] + LOW) / 0.25
+    margin = min(m_open, m_high)
+    return margin >= 0.0, margin
 
 
 def tool_use(g: GraspView) -> tuple[bool, float]:
@@ -150,13 +159,13 @@ def tool_use(g: GraspView) -> tuple[bool, float]:
 
 
 def dish_washing(g: GraspView) -> tuple[bool, float]:
-    """A bottle or mug held low with its opening free and enough surface left to scrub."""
+    """A bottle or mug held low and firmly with its opening free (the upper part left to scrub)."""
     if g.object_class not in ("bottle", "mug"):
         return False, -np.inf  # the class cannot afford the task: no tutor hesitates
     m_open = _opening_clearance(g) / 0.02
-    m_low = -float(g.feature("coc")[2]) / (0.25 * g.obj.size[2])
-    m_free = (float(g.feature("fvol")[0]) - WASHING_FVOL) / 0.05
-    margin = min(m_open, m_low, m_free)
+    m_low = -(float(g.feature("coc")[2]) / g.obj.size[2] + LOW) / 0.25
+    m_firm = (WASHING_FVOL - float(g.feature("fvol")[0])) / 0.05
+    margin = min(m_open, m_low, m_firm)
     return margin >= 0.0, margin
 
 

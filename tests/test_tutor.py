@@ -124,3 +124,28 @@ def test_a_new_task_without_changing_package_code(tmp_path):
     bad.write_text("grasp_id,pouring\nx,maybe\n")
     with pytest.raises(CorruptFileError):
         LabelFileTutor(bad)
+
+
+def test_dish_washing_is_a_firm_low_grasp_and_excludes_pouring_and_handover():
+    mug, top = _mug_top()
+    R, h = mug.params["radius"], mug.size[2]
+    # fingers wrapped round the lower third from the side, the rim free: held low and firmly
+    ring = [("body", (R * np.cos(a), R * np.sin(a), z)) for a in np.linspace(0, 2 * np.pi, 9)[:-1]
+            for z in (-0.45 * h, -0.3 * h)]
+    low = _grasp("mug", "human", ring, palm=(-R - 0.015, 0, -0.35 * h), approach=(1, 0, 0),
+                 fingertips=[p for _, p in ring[:5]])
+    assert low.features["fvol"][0] < 0.72 and low.features["coc"][2] < -h / 6
+    labels = EXACT(low)
+    assert labels["dish_washing"] and not labels["pouring"] and not labels["handover"]
+    # the same firm grip at the middle of the body: pouring, no longer dish washing
+    mid = [(part, (x, y, z + 0.35 * h)) for part, (x, y, z) in ring]
+    high = _grasp("mug", "human", mid, palm=(-R - 0.015, 0, 0.0), approach=(1, 0, 0),
+                  fingertips=[p for _, p in mid[:5]])
+    labels = EXACT(high)
+    assert labels["pouring"] and not labels["dish_washing"]
+    # two light contacts low on the body: free enough for a handover, not firm enough for washing
+    light = _grasp("mug", "human", ring[:2], palm=(-R - 0.015, 0, -0.35 * h), approach=(1, 0, 0),
+                   fingertips=[p for _, p in ring[:2]] * 2 + [ring[0][1]])
+    assert light.features["fvol"][0] >= 0.72
+    labels = EXACT(light)
+    assert labels["handover"] and not labels["dish_washing"]
