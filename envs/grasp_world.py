@@ -171,6 +171,15 @@ class GraspWorld:
         hit = (c.dist < 0) & ((self._is_hand[g1] & self._is_obj[g2]) | (self._is_obj[g1] & self._is_hand[g2]))
         return {int(g) for g in np.where(self._is_hand[g1], g1, g2)[hit]}
 
+    @staticmethod
+    def squeeze_travel(gap: float) -> float:
+        """How far the palm is driven while the fingers close, for a palm `gap` from the object.
+
+        Past first palm contact by as much again, plus 2 mm: the weld is compliant, so the palm presses
+        the object into the fingers rather than merely touching it (the database's grasps were made so).
+        """
+        return 2.0 * gap + 0.002
+
     def palm_gap(self, limit: float = 0.03, step: float = 0.002) -> float:
         """How far the palm can move along its approach axis (fingers ignored) before touching the object."""
         pose = self.palm_pose()

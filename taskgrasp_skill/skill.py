@@ -132,13 +132,18 @@ class TaskGraspSkill:
         max_ik_attempts: int = 150,
         n_simulated: int = 12,
         seed: int = 0,
+        goal_networks: str = "full",
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
+        # BN^H over every feature by default: the HITON-selected networks (Fig. 8) drop features that
+        # separate tasks only jointly (pouring vs dish washing: the contact centre's height for the
+        # object's size), and infer the goal less often (55% vs 78% on held-out demonstrations)
+        check_name("goal networks", goal_networks, ("full", "select"))
         folder = Path(models_dir) if models_dir is not None else default_models_dir()
         self.robot_hand = robot_hand
         self.hand = get_hand(robot_hand)
         self.human = get_hand("human")
-        self.human_models = HandModels.load(folder / "human" / "select", "human")
+        self.human_models = HandModels.load(folder / "human" / goal_networks, "human")
         self.robot_models = HandModels.load(folder / robot_hand / "full", robot_hand)
         self._check_models()
         self.arm = ArmKinematics(self.hand)
@@ -363,7 +368,7 @@ class TaskGraspSkill:
         sim.set_fingers(np.asarray(pre.open))
         sim.set_palm_pose(g.object_T_palm)
         try:
-            sim.grasp(np.asarray(pre.closed), advance=g.advance)
+            sim.grasp(np.asarray(pre.closed), advance=sim.squeeze_travel(g.advance))
             contacts = sim.hand_object_contacts()
             if not contacts:
                 g.reason = "closes on nothing in simulation"
@@ -404,7 +409,8 @@ class TaskGraspSkill:
         wps += [Waypoint(q, q_open, steps(0.2), "approach") for q in g.approach]  # straight line, checked
         q = g.approach[-1]
         squeeze = world_T_grasp.copy()
-        squeeze[:3, 3] += g.advance * world_T_grasp[:3, 2]  # pull the object into the palm while closing
+        # pull the object into the palm while closing, as the database's and the simulated grasps do
+        squeeze[:3, 3] += GraspWorld.squeeze_travel(g.advance) * world_T_grasp[:3, 2]
         q_sq = self.arm.solve(base_T_world @ squeeze, q, restarts=0).q
         wps.append(Waypoint(q_sq, q_closed, steps(0.8), "close"))
         wps.append(Waypoint(q_sq, None, steps(0.2), "lock"))

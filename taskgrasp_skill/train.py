@@ -9,10 +9,10 @@ A fixed share of the human hand's labelled grasps (by a hash of their id) is hel
 those are the demonstrations of the imitation loop. `train_models` writes
 
     OUT/manifest.json                 seeds, database fingerprint, selected features, sizes
-    OUT/<hand>/select/<task>/         the task's network over its selected features (Fig. 8; goal inference)
-    OUT/<hand>/full/<task>/           the task's network over all Fig. 9 features (object and grasp
-                                      planning: p(o | t) and p(a | o, t) need the O and A variables,
-                                      which feature selection may have pruned)
+    OUT/<hand>/select/<task>/         the task's network over its selected features (Fig. 8, experiments)
+    OUT/<hand>/full/<task>/           the task's network over all Fig. 9 features (the skill: goal
+                                      inference, p(o | t) and p(a | o, t) need variables that feature
+                                      selection may have pruned)
     OUT/demos.json                    held-out human grasps per task, for the imitation environment
 """
 

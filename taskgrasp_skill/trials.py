@@ -227,7 +227,7 @@ class TrialRunner:
             rec.status, rec.reason = "unstable", "no opposing contacts along the closing synergy"
             return
         w.set_fingers(np.asarray(pre.open))
-        w.grasp(np.asarray(pre.closed), advance=advance)
+        w.grasp(np.asarray(pre.closed), advance=w.squeeze_travel(advance))
         depth = w.hand_object_penetration()
         if depth > MAX_PENETRATION:
             raise SimulationError(f"penetration {depth * 1000:.1f} mm after closing")

@@ -16,14 +16,9 @@ The rules (object frame; `opening` is the bottle's cap top or the mug's rim cent
   opening is neither covered nor blocked from above; and the object is held at its middle or above (the
   contacts' centre above the lower third, `coc` z >= -h/6 for height h), so the wrist can tilt it.
 - **tool_use**: hammer; no contact on the head, and the contacts' centre at least 6 cm from the head.
-- **dish_washing** (after the paper's Fig. 2: the object is held firmly low and out of the way while the other
-  hand scrubs it): bottle or mug; the opening free as for pouring, the contacts' centre in the lower third
-  (`coc` z < -h/6), and a firm, enveloping grip for the wet object, `fvol` below 0.72 (the upper part
-  stays free to scrub).
-
-The thresholds make dish washing exclusive of pouring (held low vs. held at the middle or above) and of
-handover (a firm grip vs. a free surface for the second hand), so a demonstration can show one intention;
-pouring and handover, or handover and tool use or playing, may share a grasp, as the paper's labels did.
+- **dish_washing** (after the paper's Fig. 2: the object is held low and out of the way while the other
+  hand scrubs it): bottle or mug; the opening free as for pouring and the contacts' centre in the lower
+  third (`coc` z < -h/6), so the upper part is left to the brush.
 - **playing**: sedan; the hand comes from above (`npos` z >= 0.5), no wheel is touched (the car must roll),
   and for five-fingered hands the line from thumb tip to index tip runs along the driving direction
   (|cos| >= 0.7 with the car's +x).
@@ -31,6 +26,9 @@ pouring and handover, or handover and tool use or playing, may share a grasp, as
 Plug in your own: `Tutor(rules={"stacking": my_rule, ...})`, `default_tutor().with_rule("stacking", my_rule)`,
 `FunctionTutor(fn, tasks)` for any labelling function, or `LabelFileTutor(path)` for a CSV/Parquet file of
 `grasp_id` plus one 0/1 column per task.
+
+The height split makes dish washing and pouring exclusive (held low vs. held at the middle or above), so a
+demonstration can show one of them; handover may share a grasp with any task, as in the paper's labels.
 """
 
 from __future__ import annotations
@@ -100,7 +98,6 @@ Rule = Callable[[GraspView], tuple[bool, float]]
 # fvol thresholds: contacts cover a 3 cm neighbourhood each, so a firm power grasp leaves fvol ~0.7 and a
 # light fingertip grasp ~0.9 (median 0.8 over planned stable grasps).
 HANDOVER_FVOL = 0.72
-WASHING_FVOL = HANDOVER_FVOL  # a firm grip leaves less free than a handover needs: the two never share a grasp
 LOW = 1.0 / 6.0  # held low: the contacts' centre in the object's lower third (coc z < -LOW * height)
 
 
@@ -159,13 +156,12 @@ def tool_use(g: GraspView) -> tuple[bool, float]:
 
 
 def dish_washing(g: GraspView) -> tuple[bool, float]:
-    """A bottle or mug held low and firmly with its opening free (the upper part left to scrub)."""
+    """A bottle or mug held low with its opening free (the upper part left to scrub)."""
     if g.object_class not in ("bottle", "mug"):
         return False, -np.inf  # the class cannot afford the task: no tutor hesitates
     m_open = _opening_clearance(g) / 0.02
     m_low = -(float(g.feature("coc")[2]) / g.obj.size[2] + LOW) / 0.25
-    m_firm = (WASHING_FVOL - float(g.feature("fvol")[0])) / 0.05
-    margin = min(m_open, m_low, m_firm)
+    margin = min(m_open, m_low)
     return margin >= 0.0, margin
 
 

@@ -126,7 +126,7 @@ def test_a_new_task_without_changing_package_code(tmp_path):
         LabelFileTutor(bad)
 
 
-def test_dish_washing_is_a_firm_low_grasp_and_excludes_pouring_and_handover():
+def test_dish_washing_is_a_low_grasp_and_excludes_pouring():
     mug, top = _mug_top()
     R, h = mug.params["radius"], mug.size[2]
     # fingers wrapped round the lower third from the side, the rim free: held low and firmly
@@ -143,9 +143,9 @@ def test_dish_washing_is_a_firm_low_grasp_and_excludes_pouring_and_handover():
                   fingertips=[p for _, p in mid[:5]])
     labels = EXACT(high)
     assert labels["pouring"] and not labels["dish_washing"]
-    # two light contacts low on the body: free enough for a handover, not firm enough for washing
+    # two light contacts low on the body: still dish washing, and free enough for a handover too
     light = _grasp("mug", "human", ring[:2], palm=(-R - 0.015, 0, -0.35 * h), approach=(1, 0, 0),
                    fingertips=[p for _, p in ring[:2]] * 2 + [ring[0][1]])
     assert light.features["fvol"][0] >= 0.72
     labels = EXACT(light)
-    assert labels["handover"] and not labels["dish_washing"]
+    assert labels["handover"] and labels["dish_washing"] and not labels["pouring"]

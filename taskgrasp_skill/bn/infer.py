@@ -18,6 +18,8 @@ Single queries go through pyAgrum's LazyPropagation (junction tree, eq. 3 factor
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Collection, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -106,6 +108,18 @@ def _hard_state(name: str, value: object, k: int, labels: tuple[str, ...]) -> in
 
 def _soft_vector(name: str, value: object, k: int) -> list[float]:
     """A likelihood vector as a list of floats, checked for shape, sign and finiteness."""
+    # fast path in plain Python for the common case (a float64 vector or a list of floats): numpy's
+    # per-call overhead on 5-15 entries was half the cost of a query; anything else, and every error,
+    # goes through the checks below, which name what is wrong
+    vals = None
+    if type(value) is np.ndarray and value.ndim == 1 and value.dtype == np.float64:
+        vals = value.tolist()
+    elif type(value) is list and all(type(x) is float for x in value):
+        vals = value
+    if vals is not None and len(vals) == k:
+        top = max(vals)
+        if sum(vals) < math.inf and top > 0.0 and min(vals) >= 0.0:  # the sum is NaN or inf if any entry is
+            return [x / top for x in vals]
     try:
         vec = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -135,7 +149,9 @@ def _validate(
         if value is None:
             continue
         k, labels = domains[name]
-        if isinstance(value, (str, int, np.integer, bool, np.bool_)) or np.ndim(value) == 0:
+        if type(value) is int and 0 <= value < k:
+            out[name] = value
+        elif isinstance(value, (str, int, np.integer, bool, np.bool_)) or np.ndim(value) == 0:
             out[name] = _hard_state(name, value, k, labels)
         else:
             out[name] = _soft_vector(name, value, k)
@@ -149,26 +165,37 @@ def validate_evidence(bn: gum.BayesNet, evidence: Evidence | None) -> dict[str, 
 
 def _finite_distribution(p: np.ndarray, what: str) -> np.ndarray:
     """Guard: a returned distribution is finite and normalised, never NaN."""
-    total = p.sum()
-    if not np.isfinite(total) or total <= 0 or not np.all(np.isfinite(p)):
+    total = float(p.sum())
+    if not 0.0 < total < math.inf or (p < 0).any():  # entries >= 0, so a finite sum means all are finite
         raise InvalidInputError(f"the evidence has zero probability under the network ({what})")
     return p / total
 
 
 class Inference:
-    """Exact junction-tree inference (pyAgrum LazyPropagation) on one network, reusing one engine.
+    """Exact junction-tree inference (pyAgrum Shafer-Shenoy) on one network, reusing one engine.
 
+    The engine computes only the posterior asked for (one target at a time): about 1.7x faster than
+    LazyPropagation with every node a target, and Shafer-Shenoy is ~15 us ahead of LazyPropagation once
+    there is one target (measured on the goal-inference networks, same posteriors to 1e-15).
     pyAgrum engines do not pickle: build one per process (the BayesNet itself pickles).
     """
 
     def __init__(self, bn: gum.BayesNet):
         self.bn = bn
         self._domains = _domains(bn)
-        self._engine = gum.LazyPropagation(bn)
+        self._engine = gum.ShaferShenoyInference(bn)
         self._engine.setNumberOfThreads(1)
+        self._engine.eraseAllTargets()
+        self._target: str | None = None
         self._last: dict[str, int | list[float]] | None = None
 
-    def _run(self, evidence: Evidence | None) -> gum.LazyPropagation:
+    def _set_target(self, target: str) -> None:
+        if self._target != target:
+            self._engine.eraseAllTargets()
+            self._engine.addTarget(target)
+            self._target = target
+
+    def _run(self, evidence: Evidence | None) -> gum.ShaferShenoyInference:
         ev = _validate(self._domains, evidence)
         engine = self._engine
         try:
@@ -177,7 +204,8 @@ class Inference:
             # Same variables, same hard/soft kinds as the previous query: change the values in
             # place, which lets pyAgrum keep its junction tree (about 2x faster). pyAgrum 3.3.1
             # raises NotFound when a soft evidence it pruned (cut off by hard evidence) is
-            # changed: then start from scratch with setEvidence.
+            # changed (in chgEvidence with LazyPropagation, in makeInference with Shafer-Shenoy):
+            # then start from scratch with setEvidence.
             if last is not None and last.keys() == ev.keys() and all(
                 isinstance(v, int) == isinstance(last[n], int) for n, v in ev.items()
             ):
@@ -185,11 +213,13 @@ class Inference:
                     for name, value in ev.items():
                         if value != last[name]:
                             engine.chgEvidence(name, value)
+                    engine.makeInference()
                 except gum.NotFound:
                     engine.setEvidence(ev)
+                    engine.makeInference()
             else:
                 engine.setEvidence(ev)
-            engine.makeInference()
+                engine.makeInference()
             self._last = ev
         except gum.GumException as exc:
             raise InvalidInputError(f"pyAgrum rejected the evidence {ev}: {exc}") from exc
@@ -198,9 +228,10 @@ class Inference:
     def posterior(self, target: str, evidence: Evidence | None = None) -> np.ndarray:
         """p(target | evidence) as an array over the target's states."""
         _check_variable(self._domains, target)
+        self._set_target(target)
         engine = self._run(evidence)
         try:
-            p = engine.posterior(target).toarray().astype(np.float64)
+            p = engine.posterior(target).toarray()
         except gum.GumException as exc:  # e.g. IncompatibleEvidence: p(evidence) = 0
             raise InvalidInputError(f"the evidence has zero probability under the network: {exc}") from exc
         return _finite_distribution(p, target)
@@ -233,7 +264,13 @@ class Inference:
 
     def mpe(self, evidence: Evidence | None = None) -> dict[str, int]:
         """The most probable joint assignment of all unobserved variables given the evidence."""
-        inst = self._run(evidence).mpe()
+        engine = gum.LazyPropagation(self.bn)  # Shafer-Shenoy offers no MPE
+        engine.setNumberOfThreads(1)
+        try:
+            engine.setEvidence(_validate(self._domains, evidence))
+            inst = engine.mpe()
+        except gum.GumException as exc:
+            raise InvalidInputError(f"pyAgrum could not answer the MPE query: {exc}") from exc
         return {inst.variable(i).name(): int(inst.val(i)) for i in range(inst.nbrDim())}
 
 

@@ -70,7 +70,7 @@ __all__ = [
 
 log = logging.getLogger("taskgrasp_skill.database")
 
-DEFAULT_TRIALS = {"human": 14500, "armar": 20000, "sdh": 10500}
+DEFAULT_TRIALS = {"human": 15000, "armar": 20000, "sdh": 11000}
 DEFAULT_CHUNK_INSTANCES = 4  # chunk = 4 object instances (100 trials, ~5 s of work at the default config)
 EXECUTORS = ("process", "ray")
 LOCK_FILE = ".lock"
