@@ -8,6 +8,7 @@ welded to a mocap body: moving the mocap drives the hand with a stiff but compli
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -51,9 +52,13 @@ class HoldResult:
 class GraspWorld:
     """One hand (floating) and one object (free body) with the package's physics settings."""
 
-    def __init__(self, hand: HandSpec | str, obj: ObjectInstance, physics: PhysicsSettings = DEFAULT_PHYSICS):
+    def __init__(self, hand: HandSpec | str, obj: ObjectInstance, physics: PhysicsSettings = DEFAULT_PHYSICS,
+                 supports: Sequence[tuple[Sequence[float], Sequence[float], Sequence[float]]] = ()):
+        """`supports`: static boxes (centre, half-sizes, wxyz quaternion; object frame) the object rests on,
+        such as a table top or a riser, so that fingers meet them as they would in the robot's scene."""
         self.hand = get_hand(hand) if isinstance(hand, str) else hand
         self.obj = obj
+        self.resting = bool(supports)
         self.physics = physics
         root = ET.Element("mujoco", model=f"grasp_{self.hand.name}_{obj.object_class}")
         ET.SubElement(root, "compiler", angle="radian", autolimits="true")
@@ -61,9 +66,14 @@ class GraspWorld:
         world = ET.SubElement(root, "worldbody")
         add_studio(root, floor_z=None)  # sky and lights only: pictures of trials are readable
         world.append(obj.body_element(OBJECT, physics))
+        for k, (c, h, q) in enumerate(supports):
+            ET.SubElement(world, "geom", name=f"support_{k}", type="box", pos=" ".join(f"{v:.6g}" for v in c),
+                          size=" ".join(f"{v:.6g}" for v in h), quat=" ".join(f"{v:.6g}" for v in q),
+                          rgba="0.55 0.57 0.6 1", friction="1 0.005 0.0001")
         # While the fingers close, the object is pinned to its start pose by a soft weld (as a static object in
         # a grasp planner): with gravity off and nothing else holding it, the first finger to touch would
-        # push it away. It is released and left to settle before the hold test.
+        # push it away. It is released and left to settle before the hold test. An object on supports is not
+        # pinned: gravity holds it on them while the fingers close, as on a table.
         ET.SubElement(world, "body", name=f"{OBJECT}_anchor", mocap="true")
         add_hand(root, world, self.hand, "floating", "hand_", physics, pos=(0.0, 0.0, 1.0))
         eq = ET.SubElement(root, "equality")
@@ -261,7 +271,10 @@ class GraspWorld:
         n = int(round(duration / self.model.opt.timestep))
         start = self.palm_pose()
         target = start.copy()
-        self.data.eq_active[self._pin] = 1
+        if self.resting:  # on its supports under gravity the object is as free as on the robot's table
+            self.model.opt.gravity[:] = self.physics.gravity
+        else:
+            self.data.eq_active[self._pin] = 1
         try:
             for i in range(n):
                 s = min(1.0, (i + 1) / (0.6 * n))  # ramp the targets: slamming fingers shut knocks objects away

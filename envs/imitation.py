@@ -467,7 +467,23 @@ class TaskGraspImitation(ManipulationEnv):
         """The objects on the table the robot may pick, with their current poses."""
         from taskgrasp_skill.skill import Candidate
 
-        return [Candidate(o.name, o.instance, self.body_pose(b), b) for o, b in zip(self.objects, self.object_body_ids)]
+        return [Candidate(o.name, o.instance, self.body_pose(b), b, self._supports(i, b))
+                for i, (o, b) in enumerate(zip(self.objects, self.object_body_ids))]
+
+    def _supports(self, index: int, body: int) -> tuple:
+        """The table top and the object's riser blocks as boxes (centre, half-sizes, wxyz quat), object frame."""
+        m, d = self.sim.model._model, self.sim.data._data
+        obj_T_world = invert(self.body_pose(body))
+        out = []
+        for g in range(m.ngeom):
+            name = m.geom(g).name
+            if name == "table_collision" or name.startswith(f"riser{index}_"):
+                world_T_geom = np.eye(4)
+                world_T_geom[:3, :3] = d.geom_xmat[g].reshape(3, 3)
+                world_T_geom[:3, 3] = d.geom_xpos[g]
+                pos, quat = matrix_to_pose(obj_T_world @ world_T_geom)
+                out.append((tuple(pos), tuple(m.geom_size[g]), tuple(quat)))
+        return tuple(out)
 
     def arm_q(self) -> np.ndarray:
         """The arm's joint angles."""

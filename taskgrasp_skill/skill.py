@@ -34,6 +34,7 @@ from taskgrasp_skill.trials import compute_features, volume_samples
 OBJECT_FEATURES = ("obcl", "size", "conv", "ecce")
 PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
+MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,9 @@ class Candidate:
     instance: ObjectInstance
     world_T_object: np.ndarray
     body: int = -1
+    # boxes the object rests on (table top, riser), as (centre, half-sizes, wxyz quaternion) in its frame:
+    # the simulated grasps meet them as the executed one will
+    supports: tuple = ()
 
 
 class SkillWorld(Protocol):
@@ -97,6 +101,7 @@ class GraspChoice:
     stable: bool = False  # held through lift and shake when simulated on the object model
     full_log_score: float = -np.inf  # log p(o, a, c, T = 1) with the simulated grasp's features
     affordance: float = -1.0  # p(T = 1 | o, a, c) with the simulated grasp's features (-1: not simulated)
+    quality: float = 0.0  # fraction of six perturbation pushes the simulated grasp survives
     features: dict | None = None  # the simulated grasp's Fig. 9 features
 
 
@@ -278,7 +283,8 @@ class TaskGraspSkill:
         planner hypotheses come with their simulated object-grasp configuration, the first `n_simulated`
         reachable hypotheses (IK and collision checks of the whole motion, in ranking order) are closed
         and lift-tested on the object model in a floating grasp world and scored with every feature: the
-        affordance p(T = 1 | o, a, c). The chosen grasp is the stable one of highest affordance.
+        affordance p(T = 1 | o, a, c). The chosen grasp is the stable one of highest affordance, the
+        most robust (perturbation pushes survived) among equals.
         """
         ranked = self.rank_grasps(candidate, task)
         base_T_world = invert(world.robot_base_pose())
@@ -307,11 +313,12 @@ class TaskGraspSkill:
         if not reachable:
             return ranked, None
         net = self._network(task)
-        sim = GraspWorld(self.hand, candidate.instance)
+        sim = GraspWorld(self.hand, candidate.instance, supports=candidate.supports)
         samples = volume_samples(candidate.instance)
         for g in reachable:
             self._simulate(sim, samples, candidate.instance, g, net)
-        best = min(reachable, key=lambda g: (not g.stable, -g.affordance, -g.log_score))
+        # affordance to two decimals (the networks' posteriors saturate near 1), then robustness
+        best = min(reachable, key=lambda g: (not g.stable, -round(g.affordance, 2), -g.quality, -g.log_score))
         return ranked, best
 
     def _reach(self, candidate: Candidate, g: GraspChoice, base_T_world: np.ndarray, q0: np.ndarray,
@@ -375,7 +382,12 @@ class TaskGraspSkill:
                 return
             object_T_palm = invert(sim.object_pose()) @ sim.palm_pose()
             feats = compute_features(obj, self.hand, contacts, object_T_palm, g.object_T_palm, sim.finger_q(), samples)
-            g.stable = sim.lift_shake_hold().held
+            # on its riser the object is free: a close that shoves it (it started at the origin) would, on the
+            # robot, push it off the support, as the arm is less stiff than the simulated hand's weld
+            shoved = float(np.linalg.norm(sim.object_pose()[:3, 3])) > MAX_SHOVE
+            g.stable = not shoved and sim.lift_shake_hold().held
+            if g.stable:  # the database's grasp quality: six pushes of twice the weight survived
+                g.quality = sim.perturbation_quality(force_scale=2.0, duration=0.05)
         except SimulationError:
             g.reason = "diverged in simulation"
             return
@@ -384,7 +396,7 @@ class TaskGraspSkill:
         g.affordance = float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
         g.features = feats
         if not g.stable:
-            g.reason = "slips in simulation"
+            g.reason = "shoves the object in simulation" if shoved else "slips in simulation"
 
     # ---- acting ------------------------------------------------------------------------------
     def plan_episode(self, world: SkillWorld, goal: GoalEstimate | None = None) -> Plan:
@@ -408,9 +420,10 @@ class TaskGraspSkill:
         wps = [Waypoint(g.q_pregrasp, q_open, steps(1.6), "pregrasp")]
         wps += [Waypoint(q, q_open, steps(0.2), "approach") for q in g.approach]  # straight line, checked
         q = g.approach[-1]
+        wps.append(Waypoint(q, q_open, steps(0.2), "approach"))  # let the arm settle on the grasp pose
         squeeze = world_T_grasp.copy()
         # pull the object into the palm while closing, as the database's and the simulated grasps do
-        squeeze[:3, 3] += GraspWorld.squeeze_travel(g.advance) * world_T_grasp[:3, 2]
+        squeeze[:3, 3] += g.advance * world_T_grasp[:3, 2]
         q_sq = self.arm.solve(base_T_world @ squeeze, q, restarts=0).q
         wps.append(Waypoint(q_sq, q_closed, steps(0.8), "close"))
         wps.append(Waypoint(q_sq, None, steps(0.2), "lock"))

@@ -30,7 +30,8 @@ from tqdm import tqdm
 
 from taskgrasp_skill.bn import TaskNetwork, Variable
 from taskgrasp_skill.database import balanced_dataset, feature_variables, load_table, table_features
-from taskgrasp_skill.database.schema import task_column
+from taskgrasp_skill.database.schema import row_to_record, task_column
+from taskgrasp_skill.database.storage import hand_dir, read_metadata
 from taskgrasp_skill.exceptions import CorruptFileError, check_name
 from taskgrasp_skill.features import TASKS
 from taskgrasp_skill.hands import HAND_NAMES
@@ -118,12 +119,18 @@ class HandModels:
         return cls(hand, nets)
 
 
-def _demo_entries(table: pa.Table, tasks: Sequence[str], seed: int) -> list[dict]:
+MIN_CLEAR_DEMOS = 3  # fewer rule-clear demonstrations than this: keep the label-clear ones
+
+
+def _demo_entries(table: pa.Table, tasks: Sequence[str], seed: int, exact=None) -> list[dict]:
     """Held-out human grasps, up to MAX_DEMOS_PER_TASK per task, as plain data.
 
     A grasp the tutor marked for several tasks shows no single intention (the paper's conclusion notes
     this ambiguity of static grasps), so demonstrations are drawn from grasps that afford their task
-    only; a task with fewer than 10 such grasps falls back to all of its positives.
+    only; a task with fewer than 10 such grasps falls back to all of its positives. With `exact` (the
+    database's rule tutor without its label noise), a demonstration must also be single-task by the
+    rules themselves (if at least MIN_CLEAR_DEMOS are): a label flipped by the tutor's noise is a fine
+    training sample but not a clear demonstration of an intention.
     """
     rng = np.random.default_rng(seed)
     rows = table.to_pylist()
@@ -131,7 +138,15 @@ def _demo_entries(table: pa.Table, tasks: Sequence[str], seed: int) -> list[dict
     for task in tasks:
         pos = [r for r in rows if r[task_column(task)]]
         only = [r for r in pos if not any(r[task_column(t)] for t in tasks if t != task)]
+        if exact is not None:
+            clear = []  # labelled for the task, and for it only by the noiseless rules
+            for r in pos:
+                labels = exact(row_to_record(r))
+                if labels.get(task) and not any(labels.get(t) for t in tasks if t != task):
+                    clear.append(r)
         pos = only if len(only) >= 10 else pos
+        if exact is not None and len(clear) >= MIN_CLEAR_DEMOS:
+            pos = clear
         for k in rng.permutation(len(pos))[:MAX_DEMOS_PER_TASK]:
             r = pos[int(k)]
             out.append({
@@ -141,6 +156,17 @@ def _demo_entries(table: pa.Table, tasks: Sequence[str], seed: int) -> list[dict
                 "preshape": json.loads(r["hypothesis"])["preshape"],
             })
     return out
+
+
+def _exact_tutor(db_dir: str | Path, hand: str, tasks: Sequence[str]):
+    """The package's rule tutor without noise, if the database was labelled by it (else None)."""
+    from taskgrasp_skill.tutor import DEFAULT_RULES, Tutor
+
+    tutor = read_metadata(hand_dir(db_dir, hand)).get("tutor", {})
+    rules = {t: f"{r.__module__}:{r.__qualname__}" for t, r in DEFAULT_RULES.items() if t in tasks}
+    if tutor.get("kind") != "rules" or tutor.get("rules") != rules:
+        return None
+    return Tutor({t: DEFAULT_RULES[t] for t in rules}, noise=None)
 
 
 def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] = HAND_NAMES,
@@ -173,7 +199,7 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
         models.save(out_dir / hand / "select")
         full.save(out_dir / hand / "full")
         if hand == "human":
-            demos = _demo_entries(table.filter(pa.array(hold)), tasks, seed)
+            demos = _demo_entries(table.filter(pa.array(hold)), tasks, seed, _exact_tutor(db_dir, hand, tasks))
             atomic_write_text(out_dir / DEMOS, json.dumps(demos))
             entry["n_demos"] = len(demos)
         manifest["hands"][hand] = entry
