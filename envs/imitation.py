@@ -111,7 +111,7 @@ def riser_supports(inst: ObjectInstance) -> list[tuple[np.ndarray, np.ndarray, f
     out = []
     for b in inst.boxes:
         c, h = np.asarray(b.center), np.asarray(b.half_sizes)
-        if b.part in ("body",) or b.part.startswith("head"):
+        if b.part == "body" or b.part.startswith("head"):
             out.append((c[:2].copy(), RISER_SCALE * h[:2], c[2] - h[2]))
         elif b.part == "handle" and inst.object_class == "hammer":
             end = c[0] - h[0]  # the handle's free end (the head is at +x)

@@ -140,9 +140,9 @@ class TaskGraspSkill:
         goal_networks: str = "full",
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
-        # BN^H over every feature by default: the HITON-selected networks (Fig. 8) drop features that
+        # BN^H over every feature by default: the HITON-selected networks (Fig. 8) may drop features that
         # separate tasks only jointly (pouring vs dish washing: the contact centre's height for the
-        # object's size), and infer the goal less often (55% vs 78% on held-out demonstrations)
+        # object's size); on the held-out demonstrations the full networks were at least as accurate
         check_name("goal networks", goal_networks, ("full", "select"))
         folder = Path(models_dir) if models_dir is not None else default_models_dir()
         self.robot_hand = robot_hand
@@ -282,8 +282,8 @@ class TaskGraspSkill:
         volume, contact centre, grasped part), which only exist once the hand has closed. So, as the paper's
         planner hypotheses come with their simulated object-grasp configuration, the first `n_simulated`
         reachable hypotheses (IK and collision checks of the whole motion, in ranking order) are closed
-        and lift-tested on the object model in a floating grasp world and scored with every feature: the
-        affordance p(T = 1 | o, a, c). The chosen grasp is the stable one of highest affordance, the
+        and lift-tested in a grasp world on the object model resting on its supports (`Candidate.supports`),
+        and scored with every feature: the affordance p(T = 1 | o, a, c). The chosen grasp is the stable one of highest affordance, the
         most robust (perturbation pushes survived) among equals.
         """
         ranked = self.rank_grasps(candidate, task)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import tempfile
 from pathlib import Path
 
 import matplotlib.image
@@ -67,7 +68,7 @@ def test_every_figure_exists_is_linked_relative_and_is_not_blank(report):
 def test_the_report_names_no_machine_path(report, db):
     for path in [report / "report.md", report / "run.json", *(report / "tables").glob("*.csv")]:
         text = path.read_text()
-        assert str(db) not in text and str(report) not in text and "/tmp/" not in text, path.name
+        assert str(db) not in text and str(report) not in text and tempfile.gettempdir() not in text, path.name
     for link in re.findall(r"\]\(([^)#]+)\)", (report / "report.md").read_text()):
         assert (report / link).exists(), link
 
