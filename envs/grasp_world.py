@@ -23,8 +23,8 @@ from taskgrasp_skill.hands import HandSpec, get_hand
 from taskgrasp_skill.hands.mjcf import add_hand
 
 OBJECT = "object"
-_DIVERGENCE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                        mujoco.mjtWarning.mjWARN_BADQACC)
+_DIVERGENCE_WARNINGS = np.array([int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
+                                  int(mujoco.mjtWarning.mjWARN_BADQACC)])
 
 
 @dataclass(frozen=True)
@@ -252,11 +252,12 @@ class GraspWorld:
         MuJoCo resets the state itself when it meets a bad position, velocity or acceleration and only
         counts a warning, so the check compares those warning counters as well as the state's finiteness.
         """
-        w = self.data.warning
-        before = sum(w[k].number for k in _DIVERGENCE_WARNINGS)
-        for _ in range(n):
-            mujoco.mj_step(self.model, self.data)
-        if sum(w[k].number for k in _DIVERGENCE_WARNINGS) != before or not np.all(np.isfinite(self.data.qpos)):
+        if n <= 0:
+            return
+        counts = self.data.warning.number
+        before = int(counts[_DIVERGENCE_WARNINGS].sum())
+        mujoco.mj_step(self.model, self.data, n)
+        if int(counts[_DIVERGENCE_WARNINGS].sum()) != before or not np.isfinite(self.data.qpos).all():
             raise SimulationError("simulation diverged (non-finite state, or MuJoCo reset a bad qpos/qvel/qacc)")
 
     def close(self, q_closed: np.ndarray, duration: float = 0.3, settle: float = 0.05, advance: float = 0.0) -> None:

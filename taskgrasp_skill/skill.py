@@ -375,7 +375,10 @@ class TaskGraspSkill:
         sim.set_fingers(np.asarray(pre.open))
         sim.set_palm_pose(g.object_T_palm)
         try:
-            sim.grasp(np.asarray(pre.closed), advance=sim.squeeze_travel(g.advance))
+            # the palm travels what the arm's squeeze waypoint travels (the gap), not the database's deeper
+            # squeeze: on its supports the object is not pinned, so a deeper push shoves it into or off its
+            # riser and marks grasps unstable that the compliant arm executes fine
+            sim.grasp(np.asarray(pre.closed), advance=g.advance)
             contacts = sim.hand_object_contacts()
             if not contacts:
                 g.reason = "closes on nothing in simulation"

@@ -59,12 +59,14 @@ def test_trials_are_reproducible_and_features_match_their_definitions():
     assert all(r.slip <= TrialConfig().hold.tolerance for r in stable)
 
 
-def test_a_diverging_simulation_is_caught(tmp_path, monkeypatch):
+@pytest.mark.parametrize("n", [1, 10])
+def test_a_diverging_simulation_is_caught(tmp_path, monkeypatch, n):
     monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning log into the working directory
     world = GraspWorld("sdh", make_object("bottle", 0))
-    world.data.qpos[0] = np.nan
+    world.data.qpos[0] = np.nan  # MuJoCo resets such a state itself and only counts a warning
     with pytest.raises(SimulationError):
-        world.step()
+        world.step(n)
+    assert np.isfinite(world.data.qpos).all()
 
 
 def test_diverged_trials_are_recorded_not_raised(monkeypatch):
