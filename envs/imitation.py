@@ -42,8 +42,9 @@ SLOTS = ((-0.10, -0.27), (-0.10, 0.0), (-0.10, 0.27))
 # Each candidate stands on a riser (a display stand: blocks under its lowest parts, narrower than they
 # are), so a hand can close round it from the side as the database's grasps of free objects do: on the
 # bare table top the Panda's wrist and the lower fingers strike the table in every side grasp of a
-# 10 cm mug or a 3 cm hammer, and only top grasps remain, which block a mug's opening.
-RISER_HEIGHT = 0.08
+# 10 cm mug or a 3 cm hammer, and only top grasps remain, which block a mug's opening. 12 cm: over 30
+# seeded episodes the SDH held 30 (8 cm: 26) and achieved the task in 17 (14); 16 cm gained nothing more.
+RISER_HEIGHT = 0.12
 # The arm's start: robosuite's Panda home with the hand raised ~20 cm (palm 1.25 m high, pointing down),
 # clear of the objects on their risers.
 HOME_QPOS = (0.0, -0.3, 0.0, -2.52, 0.0, 2.34, 0.785)
