@@ -133,6 +133,19 @@ class GraspWorld:
         self.data.mocap_pos[self._mocap] = pos
         self.data.mocap_quat[self._mocap] = quat
 
+    def _shift_palm_target(self, world_T_palm: np.ndarray) -> None:
+        """move_palm_target for a target whose rotation is that of the last one: position only.
+
+        The per-step loops of a trial only translate the palm; skipping the quaternion (the same bits
+        every step) saves a few microseconds a step, a few per cent of a trial.
+        """
+        self.data.mocap_pos[self._mocap] = (world_T_palm @ self.palm_T_base)[:3, 3]
+
+    def _check_finite(self, before: int) -> None:
+        """Raise SimulationError if MuJoCo counted a divergence since `before` or the state is not finite."""
+        if int(self.data.warning.number[_DIVERGENCE_WARNINGS].sum()) != before or not np.isfinite(self.data.qpos).all():
+            raise SimulationError("simulation diverged (non-finite state, or MuJoCo reset a bad qpos/qvel/qacc)")
+
     def set_fingers(self, q: np.ndarray) -> None:
         """Teleport the finger joints to independent configuration `q` and hold it with the servos."""
         q = self.hand.check_q(q)
@@ -229,8 +242,13 @@ class GraspWorld:
 
         if touching(0.0):
             return None
+        free = self._free_travel(z)
         lo = 0.0
         d = step
+        # the scan's own positions (accumulated the same way) are skipped without a query while the
+        # bounding spheres of hand and object cannot overlap: same result, a third of the queries
+        while d <= max_travel and d < free:
+            lo, d = d, d + step
         while d <= max_travel and not touching(d):
             lo, d = d, d + step
         if d > max_travel:
@@ -245,6 +263,23 @@ class GraspWorld:
         mujoco.mj_forward(self.model, self.data)
         return result
 
+    def _free_travel(self, z: np.ndarray) -> float:
+        """How far the hand (as posed now) can move along `z` before its geoms' bounding spheres can
+        reach the object's (inf if never): no contact is possible before that."""
+        m, d = self.model, self.data
+        palm = d.site_xpos[self._palm_site]
+        hand_r = float(np.max(np.linalg.norm(d.geom_xpos[self.hand_geoms] - palm, axis=1) + m.geom_rbound[self.hand_geoms]))
+        centre = self.data.xpos[self._obj_body]
+        obj_r = float(np.max(np.linalg.norm(d.geom_xpos[self.object_geoms] - centre, axis=1)
+                             + m.geom_rbound[self.object_geoms]))
+        w = palm - centre
+        r = hand_r + obj_r + 1e-3
+        b = float(w @ z)
+        disc = b * b - float(w @ w) + r * r
+        if disc < 0.0:
+            return np.inf
+        return max(0.0, -b - np.sqrt(disc))
+
     # ---- physics ------------------------------------------------------------------------------
     def step(self, n: int = 1) -> None:
         """Advance the simulation by n steps; raise SimulationError if it diverges.
@@ -254,11 +289,12 @@ class GraspWorld:
         """
         if n <= 0:
             return
-        counts = self.data.warning.number
-        before = int(counts[_DIVERGENCE_WARNINGS].sum())
+        before = self._divergences()
         mujoco.mj_step(self.model, self.data, n)
-        if int(counts[_DIVERGENCE_WARNINGS].sum()) != before or not np.isfinite(self.data.qpos).all():
-            raise SimulationError("simulation diverged (non-finite state, or MuJoCo reset a bad qpos/qvel/qacc)")
+        self._check_finite(before)
+
+    def _divergences(self) -> int:
+        return int(self.data.warning.number[_DIVERGENCE_WARNINGS].sum())
 
     def close(self, q_closed: np.ndarray, duration: float = 0.3, settle: float = 0.05, advance: float = 0.0) -> None:
         """Drive the servos to `q_closed` (force-limited: fingers stop on the object), release it, settle.
@@ -276,14 +312,22 @@ class GraspWorld:
             self.model.opt.gravity[:] = self.physics.gravity
         else:
             self.data.eq_active[self._pin] = 1
+        m, d = self.model, self.data
+        if advance > 0.0:
+            self.move_palm_target(target)  # the orientation; the loop only shifts it
+        before = self._divergences()
         try:
+            # a hot loop: MuJoCo stepped directly, divergence checked every 25 steps and at the end
             for i in range(n):
                 s = min(1.0, (i + 1) / (0.6 * n))  # ramp the targets: slamming fingers shut knocks objects away
-                self.data.ctrl[:] = (1 - s) * q_start + s * q_closed
+                d.ctrl[:] = (1 - s) * q_start + s * q_closed
                 if advance > 0.0:
                     target[:3, 3] = start[:3, 3] + advance * (3 * s**2 - 2 * s**3) * start[:3, 2]
-                    self.move_palm_target(target)
-                self.step()
+                    self._shift_palm_target(target)
+                mujoco.mj_step(m, d)
+                if i % 25 == 24:
+                    self._check_finite(before)
+            self._check_finite(before)
         finally:
             self.data.eq_active[self._pin] = 0
         self.step(int(round(settle / self.model.opt.timestep)))
@@ -351,16 +395,22 @@ class GraspWorld:
             rel = invert(self.palm_pose()) @ self.object_pose()
             return bool(np.linalg.norm(rel[:3, 3] - palm_T_obj0[:3, 3]) > 4 * test.tolerance)
 
+        d = self.data
+        before = self._divergences()
         try:
+            self.move_palm_target(target)  # the orientation; the loops below only shift it
             n = int(round(test.lift_time / dt))
             for i in range(n):
                 s = (i + 1) / n
                 s = 10 * s**3 - 15 * s**4 + 6 * s**5  # minimum jerk
                 target[:3, 3] = start[:3, 3] + (0, 0, test.lift * s)
-                self.move_palm_target(target)
-                self.step()
-                if i % 25 == 24 and gone():
-                    break
+                self._shift_palm_target(target)
+                mujoco.mj_step(m, d)
+                if i % 25 == 24:
+                    self._check_finite(before)
+                    if gone():
+                        break
+            self._check_finite(before)
             top = target[:3, 3].copy()
             n = int(round(test.shake_time / dt))
             for i in range(n if not gone() else 0):
@@ -370,12 +420,15 @@ class GraspWorld:
                 offset = test.shake_amplitude * np.array([np.sin(phase), np.sin(1.5 * phase), 0.5 * np.sin(2 * phase)])
                 offset *= min(1.0, 4 * t / test.shake_time) * min(1.0, 4 * (test.shake_time - t) / test.shake_time)
                 target[:3, 3] = top + offset
-                self.move_palm_target(target)
-                self.step()
-                if i % 25 == 24 and gone():
-                    break
+                self._shift_palm_target(target)
+                mujoco.mj_step(m, d)
+                if i % 25 == 24:
+                    self._check_finite(before)
+                    if gone():
+                        break
+            self._check_finite(before)
             target[:3, 3] = top
-            self.move_palm_target(target)
+            self._shift_palm_target(target)
             if not gone():
                 self.step(int(round(test.hold_time / dt)))
         except SimulationError as exc:

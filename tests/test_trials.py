@@ -79,3 +79,29 @@ def test_diverged_trials_are_recorded_not_raised(monkeypatch):
     monkeypatch.setattr(runner.world, "grasp", boom)
     recs = [runner.run(t) for t in range(25)]
     assert any(r.status == "diverged" and "injected" in r.reason for r in recs)
+
+
+@pytest.mark.parametrize("hand,cls", [("human", "hammer"), ("armar", "mug"), ("sdh", "sedan")])
+def test_approach_skip_finds_the_same_first_contact_as_a_full_scan(hand, cls, monkeypatch):
+    """The bounding-sphere skip of the approach scan must not change where first contact is found."""
+    spec, obj = get_hand(hand), make_object(cls, 2)
+    world = GraspWorld(spec, obj)
+    plan = plan_grasps(spec, obj, n_sphere=16, seed=1)
+    picks = plan[:: max(1, len(plan) // 15)]
+
+    def triggers():
+        out = []
+        for h in picks:
+            world.reset()
+            t = world.approach(h.start_pose(start_distance(obj)), np.asarray(spec.preshape(h.preshape).open))
+            out.append(None if t is None else t.copy())
+        return out
+
+    skipped = triggers()
+    monkeypatch.setattr(GraspWorld, "_free_travel", lambda self, z: 0.0)  # the plain scan from the start
+    full = triggers()
+    assert sum(t is not None for t in full) >= len(picks) // 2  # the check compares real contacts
+    for a, b in zip(skipped, full):
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_array_equal(a, b)  # bit for bit: the scan visits the same positions
