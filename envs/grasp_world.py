@@ -141,6 +141,22 @@ class GraspWorld:
         """
         self.data.mocap_pos[self._mocap] = (world_T_palm @ self.palm_T_base)[:3, 3]
 
+    def _follow(self, positions, target: np.ndarray, before: int, stop=None) -> None:
+        """One step per palm position (target's orientation kept); stops early once `stop()` holds.
+
+        A hot loop: MuJoCo is stepped directly and divergence checked every 25 steps and at the end.
+        """
+        m, d = self.model, self.data
+        for i, p in enumerate(positions):
+            target[:3, 3] = p
+            self._shift_palm_target(target)
+            mujoco.mj_step(m, d)
+            if i % 25 == 24:
+                self._check_finite(before)
+                if stop is not None and stop():
+                    break
+        self._check_finite(before)
+
     def _check_finite(self, before: int) -> None:
         """Raise SimulationError if MuJoCo counted a divergence since `before` or the state is not finite."""
         if int(self.data.warning.number[_DIVERGENCE_WARNINGS].sum()) != before or not np.isfinite(self.data.qpos).all():
@@ -395,38 +411,25 @@ class GraspWorld:
             rel = invert(self.palm_pose()) @ self.object_pose()
             return bool(np.linalg.norm(rel[:3, 3] - palm_T_obj0[:3, 3]) > 4 * test.tolerance)
 
-        d = self.data
         before = self._divergences()
         try:
             self.move_palm_target(target)  # the orientation; the loops below only shift it
             n = int(round(test.lift_time / dt))
-            for i in range(n):
-                s = (i + 1) / n
-                s = 10 * s**3 - 15 * s**4 + 6 * s**5  # minimum jerk
-                target[:3, 3] = start[:3, 3] + (0, 0, test.lift * s)
-                self._shift_palm_target(target)
-                mujoco.mj_step(m, d)
-                if i % 25 == 24:
-                    self._check_finite(before)
-                    if gone():
-                        break
-            self._check_finite(before)
+            jerk = lambda s: 10 * s**3 - 15 * s**4 + 6 * s**5  # noqa: E731  (minimum jerk)
+            self._follow((start[:3, 3] + (0, 0, test.lift * jerk((i + 1) / n)) for i in range(n)), target, before, gone)
             top = target[:3, 3].copy()
             n = int(round(test.shake_time / dt))
-            for i in range(n if not gone() else 0):
+
+            def wiggle(i: int) -> np.ndarray:
                 t = (i + 1) * dt
                 phase = 2 * np.pi * test.shake_freq * t
                 # a Lissajous wiggle excites all three axes in one go, faded in and out
                 offset = test.shake_amplitude * np.array([np.sin(phase), np.sin(1.5 * phase), 0.5 * np.sin(2 * phase)])
                 offset *= min(1.0, 4 * t / test.shake_time) * min(1.0, 4 * (test.shake_time - t) / test.shake_time)
-                target[:3, 3] = top + offset
-                self._shift_palm_target(target)
-                mujoco.mj_step(m, d)
-                if i % 25 == 24:
-                    self._check_finite(before)
-                    if gone():
-                        break
-            self._check_finite(before)
+                return top + offset
+
+            if not gone():
+                self._follow((wiggle(i) for i in range(n)), target, before, gone)
             target[:3, 3] = top
             self._shift_palm_target(target)
             if not gone():
