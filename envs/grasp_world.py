@@ -159,7 +159,7 @@ class GraspWorld:
 
     def _check_finite(self, before: int) -> None:
         """Raise SimulationError if MuJoCo counted a divergence since `before` or the state is not finite."""
-        if int(self.data.warning.number[_DIVERGENCE_WARNINGS].sum()) != before or not np.isfinite(self.data.qpos).all():
+        if self._divergences() != before or not np.isfinite(self.data.qpos).all():
             raise SimulationError("simulation diverged (non-finite state, or MuJoCo reset a bad qpos/qvel/qacc)")
 
     def set_fingers(self, q: np.ndarray) -> None:
@@ -262,7 +262,7 @@ class GraspWorld:
         lo = 0.0
         d = step
         # the scan's own positions (accumulated the same way) are skipped without a query while the
-        # bounding spheres of hand and object cannot overlap: same result, a third of the queries
+        # bounding spheres of hand and object cannot overlap: same result, fewer collision queries
         while d <= max_travel and d < free:
             lo, d = d, d + step
         while d <= max_travel and not touching(d):
@@ -310,6 +310,7 @@ class GraspWorld:
         self._check_finite(before)
 
     def _divergences(self) -> int:
+        """MuJoCo's count of bad-position, -velocity and -acceleration warnings so far."""
         return int(self.data.warning.number[_DIVERGENCE_WARNINGS].sum())
 
     def close(self, q_closed: np.ndarray, duration: float = 0.3, settle: float = 0.05, advance: float = 0.0) -> None:
@@ -415,8 +416,12 @@ class GraspWorld:
         try:
             self.move_palm_target(target)  # the orientation; the loops below only shift it
             n = int(round(test.lift_time / dt))
-            jerk = lambda s: 10 * s**3 - 15 * s**4 + 6 * s**5  # noqa: E731  (minimum jerk)
-            self._follow((start[:3, 3] + (0, 0, test.lift * jerk((i + 1) / n)) for i in range(n)), target, before, gone)
+
+            def lifted(i: int) -> np.ndarray:
+                s = (i + 1) / n
+                return start[:3, 3] + (0, 0, test.lift * (10 * s**3 - 15 * s**4 + 6 * s**5))  # minimum jerk
+
+            self._follow((lifted(i) for i in range(n)), target, before, gone)
             top = target[:3, 3].copy()
             n = int(round(test.shake_time / dt))
 
