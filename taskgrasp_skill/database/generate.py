@@ -70,7 +70,10 @@ __all__ = [
 
 log = logging.getLogger("taskgrasp_skill.database")
 
-DEFAULT_TRIALS = {"human": 15000, "armar": 20000, "sdh": 11000}
+# The fewest whole chunks that reach the paper's Table I sizes (4,760 / 6,767 / 7,865 stable labelled grasps)
+# with >= 100 positives per task: 4,803 / 6,787 / 8,029 at the default config. Trials are fixed by their
+# index, so a smaller count is a prefix of a larger one.
+DEFAULT_TRIALS = {"human": 15000, "armar": 18100, "sdh": 11000}
 DEFAULT_CHUNK_INSTANCES = 4  # chunk = 4 object instances (100 trials, ~5 s of work at the default config)
 EXECUTORS = ("process", "ray")
 LOCK_FILE = ".lock"
