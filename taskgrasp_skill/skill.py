@@ -7,6 +7,11 @@ The paper's Section VI-F as a plug-in for any agent:
     a*  = argmax_a p(a | o*, t*, BN^R)         select_grasp()    planner hypotheses, reachable, collision-free
     act(obs)                                   the arm and finger actions that execute a* (Pinocchio IK)
 
+With `decision="bayes"` (the default) `plan_episode` serves the whole goal distribution w = p(t | e)
+instead of t* alone: o* = argmax_o sum_t w_t p(o | T_t = 1), and hypotheses are ranked and chosen by
+the w-weighted sums (`task_weights`); `decision="map"` is the paper's procedure above. Every select_*
+method takes a task name or such a distribution.
+
 The skill talks to its world through a small interface (`SkillWorld`: the candidate objects and their
 poses, the arm's configuration and base pose, a collision query, the control period), which
 `envs.imitation.TaskGraspImitation` implements; any other environment can implement it too.
@@ -14,6 +19,7 @@ poses, the arm's configuration and base pose, a collision query, the control per
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -35,6 +41,12 @@ OBJECT_FEATURES = ("obcl", "size", "conv", "ecce")
 PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
+# Serving a goal distribution: tasks below this share of the probability are dropped (each costs network
+# evaluations per hypothesis and cannot change the choice by more than its weight).
+MIN_GOAL_WEIGHT = 0.02
+# How the robot acts on p(task | demonstration): 'map' plans for the most probable task alone (the paper);
+# 'bayes' picks the object and grasp of highest expected affordance under the whole distribution.
+DECISIONS = ("map", "bayes")
 
 
 @dataclass(frozen=True)
@@ -77,7 +89,7 @@ class GoalEstimate:
 
 @dataclass
 class ObjectChoice:
-    """p(o | t*) over the candidates and the chosen one."""
+    """p(o | t*) (or p(o | e) under a goal distribution) over the candidates and the chosen one."""
 
     probabilities: np.ndarray
     index: int
@@ -103,6 +115,7 @@ class GraspChoice:
     affordance: float = -1.0  # p(T = 1 | o, a, c) with the simulated grasp's features (-1: not simulated)
     quality: float = 0.0  # fraction of six perturbation pushes the simulated grasp survives
     features: dict | None = None  # the simulated grasp's Fig. 9 features
+    task_log_scores: dict | None = None  # log p(o, a, T_t = 1) per task when serving a goal distribution
 
 
 @dataclass
@@ -138,12 +151,15 @@ class TaskGraspSkill:
         n_simulated: int = 12,
         seed: int = 0,
         goal_networks: str = "full",
+        decision: str = "bayes",
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         # BN^H over every feature by default: the HITON-selected networks (Fig. 8) may drop features that
         # separate tasks only jointly (pouring vs dish washing: the contact centre's height for the
         # object's size); on the held-out demonstrations the full networks were at least as accurate
         check_name("goal networks", goal_networks, ("full", "select"))
+        check_name("decision", decision, DECISIONS)
+        self.decision = decision
         folder = Path(models_dir) if models_dir is not None else default_models_dir()
         self.robot_hand = robot_hand
         self.hand = get_hand(robot_hand)
@@ -227,24 +243,55 @@ class TaskGraspSkill:
             raise UnknownNameError("task", task, self.robot_models.tasks)
         return self.robot_models.networks[task]
 
-    def select_object(self, candidates: list[Candidate], task: str) -> ObjectChoice:
-        """p(o | t) over the candidates, from BN^R: each candidate's O features scored by p(o | T = 1)."""
+    def task_weights(self, task: "str | Mapping[str, float] | GoalEstimate") -> dict[str, float]:
+        """The tasks to serve and their weights: {task: 1} for a name; for a goal distribution, its tasks
+        of probability >= MIN_GOAL_WEIGHT, renormalised."""
+        if isinstance(task, str):
+            self._network(task)
+            return {task: 1.0}
+        probs = task.probabilities if isinstance(task, GoalEstimate) else task
+        if not isinstance(probs, Mapping) or not probs:
+            raise InvalidInputError(f"a task must be a name or a non-empty task -> probability mapping; got {task!r}")
+        values = np.array([float(v) for v in probs.values()])
+        if not np.all(np.isfinite(values)) or np.any(values < 0) or values.sum() <= 0:
+            raise InvalidInputError(f"task probabilities must be finite, non-negative and not all zero; got {dict(probs)}")
+        top = max(probs, key=probs.get)
+        kept = {t: float(v) for t, v in probs.items() if float(v) >= MIN_GOAL_WEIGHT * values.sum() or t == top}
+        for t in kept:
+            self._network(t)
+        total = sum(kept.values())
+        return {t: v / total for t, v in kept.items()}
+
+    def select_object(self, candidates: list[Candidate], task: "str | Mapping[str, float] | GoalEstimate") -> ObjectChoice:
+        """p(o | t) over the candidates, from BN^R: each candidate's O features scored by p(o | T = 1).
+
+        For a goal distribution w, p(o | e) = sum_t w_t p(o | T_t = 1), each p(o | T_t = 1) normalised
+        over the candidates.
+        """
         if not candidates:
             raise InvalidInputError("no candidate objects to choose from")
-        net = self._network(task)
-        logs = []
-        for c in candidates:
-            ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
-            logs.append(net.log_joint(ev, target_state=1) if ev else 0.0)
-        logs = np.asarray(logs)
-        p = np.exp(logs - logs.max())
-        p /= p.sum()
+        p = np.zeros(len(candidates))
+        for t, w in self.task_weights(task).items():
+            net = self._network(t)
+            logs = []
+            for c in candidates:
+                ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
+                logs.append(net.log_joint(ev, target_state=1) if ev else 0.0)
+            logs = np.asarray(logs)
+            q = np.exp(logs - logs.max())
+            p += w * q / q.sum()
         i = int(np.argmax(p))
         return ObjectChoice(p, i, candidates[i])
 
-    def rank_grasps(self, candidate: Candidate, task: str) -> list[GraspChoice]:
-        """Planner hypotheses on the object, each approached (collision queries) and scored by p(a | o, t)."""
-        net = self._network(task)
+    def rank_grasps(self, candidate: Candidate, task: "str | Mapping[str, float] | GoalEstimate") -> list[GraspChoice]:
+        """Planner hypotheses on the object, each approached (collision queries) and scored by p(a | o, t).
+
+        For a goal distribution w, the score is sum_t w_t p(a | o, T_t = 1), each term normalised over
+        the reached hypotheses.
+        """
+        task_w = self.task_weights(task)
+        nets = {t: self._network(t) for t in task_w}
+        net = nets[max(task_w, key=task_w.get)]  # the most weighted task's: the single-task score
         obj = candidate.instance
         world = GraspWorld(self.hand, obj)
         plan = plan_grasps(self.hand, obj, n_sphere=48, seed=int(self.rng.integers(1 << 30)))
@@ -265,8 +312,19 @@ class TaskGraspSkill:
                     "radius": np.array([np.linalg.norm(trigger[:3, 3] + advance * trigger[:3, 2])])}
             ev = o_ev | {k: v for k, v in a_ev.items() if k in net.variables_}
             out.append(GraspChoice(h, trigger, advance, net.log_joint(ev, target_state=1)))
+            if len(nets) > 1:
+                out[-1].task_log_scores = {t: n.log_joint({k: v for k, v in ev.items() if k in n.variables_},
+                                                          target_state=1) for t, n in nets.items()}
         if not out:
             raise InvalidInputError(f"no grasp hypothesis reaches the {obj.object_class}")
+        if len(nets) > 1:
+            mix = np.zeros(len(out))
+            for t, w in task_w.items():
+                s = np.array([g.task_log_scores[t] for g in out])
+                q = np.exp(s - s.max())
+                mix += w * q / q.sum()
+            for g, m in zip(out, mix):
+                g.log_score = float(np.log(max(m, 1e-300)))
         out.sort(key=lambda g: -g.log_score)
         s = np.array([g.log_score for g in out])
         p = np.exp(s - s.max())
@@ -275,7 +333,8 @@ class TaskGraspSkill:
             g.probability = float(pi)
         return out
 
-    def select_grasp(self, candidate: Candidate, task: str, world: SkillWorld) -> tuple[list[GraspChoice], GraspChoice | None]:
+    def select_grasp(self, candidate: Candidate, task: "str | Mapping[str, float] | GoalEstimate",
+                     world: SkillWorld) -> tuple[list[GraspChoice], GraspChoice | None]:
         """The grasp most likely to afford the task that the arm reaches without collision and that holds.
 
         The ranking by p(a | o, t) on approach features alone cannot see the constraint features (free
@@ -283,8 +342,9 @@ class TaskGraspSkill:
         planner hypotheses come with their simulated object-grasp configuration, the first `n_simulated`
         reachable hypotheses (IK and collision checks of the whole motion, in ranking order) are closed
         and lift-tested in a grasp world on the object model resting on its supports (`Candidate.supports`),
-        and scored with every feature: the affordance p(T = 1 | o, a, c). The chosen grasp is the stable one of highest affordance, the
-        most robust (perturbation pushes survived) among equals.
+        and scored with every feature: the affordance p(T = 1 | o, a, c) (for a goal distribution, its
+        weighted sum over the tasks). The chosen grasp is the stable one of highest affordance, the most
+        robust (perturbation pushes survived) among equals.
         """
         ranked = self.rank_grasps(candidate, task)
         base_T_world = invert(world.robot_base_pose())
@@ -312,11 +372,11 @@ class TaskGraspSkill:
                 reachable.append(g)
         if not reachable:
             return ranked, None
-        net = self._network(task)
+        weights = self.task_weights(task)
         sim = GraspWorld(self.hand, candidate.instance, supports=candidate.supports)
         samples = volume_samples(candidate.instance)
         for g in reachable:
-            self._simulate(sim, samples, candidate.instance, g, net)
+            self._simulate(sim, samples, candidate.instance, g, weights)
         # affordance to two decimals (the networks' posteriors saturate near 1), then robustness
         best = min(reachable, key=lambda g: (not g.stable, -round(g.affordance, 2), -g.quality, -g.log_score))
         return ranked, best
@@ -368,8 +428,13 @@ class TaskGraspSkill:
             out.append(q)
         return out
 
-    def _simulate(self, sim: GraspWorld, samples: np.ndarray, obj: ObjectInstance, g: GraspChoice, net) -> None:
-        """Close the hand on the object model at the hypothesis' pose, lift-test it, score all its features."""
+    def _simulate(self, sim: GraspWorld, samples: np.ndarray, obj: ObjectInstance, g: GraspChoice,
+                  weights: dict[str, float]) -> None:
+        """Close the hand on the object model at the hypothesis' pose, lift-test it, score all its features.
+
+        The affordance is sum_t w_t p(T_t = 1 | o, a, c) over the tasks to serve; the full log score is
+        that of the most weighted task.
+        """
         pre = self.hand.preshape(g.hypothesis.preshape)
         sim.reset()
         sim.set_fingers(np.asarray(pre.open))
@@ -394,9 +459,14 @@ class TaskGraspSkill:
         except SimulationError:
             g.reason = "diverged in simulation"
             return
+        g.affordance = 0.0
+        for t, w in weights.items():
+            net = self._network(t)
+            ev = {k: v for k, v in feats.items() if k in net.variables_ and k != net.target}
+            g.affordance += w * float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
+        net = self._network(max(weights, key=weights.get))
         ev = {k: v for k, v in feats.items() if k in net.variables_ and k != net.target}
         g.full_log_score = net.log_joint(ev, target_state=1)
-        g.affordance = float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
         g.features = feats
         if not g.stable:
             g.reason = "shoves the object in simulation" if shoved else "slips in simulation"
@@ -405,8 +475,11 @@ class TaskGraspSkill:
     def plan_episode(self, world: SkillWorld, goal: GoalEstimate | None = None) -> Plan:
         """Goal, object, grasp and the motion that executes it; kept for `act`."""
         goal = goal or self.infer_goal()
-        choice = self.select_object(world.candidates(), goal.task)
-        ranked, grasp = self.select_grasp(choice.candidate, goal.task, world)
+        # a static grasp can look like several intentions (a top grasp of the car: playing or handover):
+        # 'bayes' serves them all in proportion, so the chosen grasp is good for whichever was meant
+        target = goal.task if self.decision == "map" else goal
+        choice = self.select_object(world.candidates(), target)
+        ranked, grasp = self.select_grasp(choice.candidate, target, world)
         plan = Plan(goal, choice, ranked, grasp)
         if grasp is not None:
             plan.waypoints = self._waypoints(world, choice.candidate, grasp)

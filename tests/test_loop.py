@@ -120,3 +120,40 @@ def test_imitate_command_writes_a_recording(tmp_path, capsys):
 
     outcome = json.loads((tmp_path / "out.json").read_text())["sdh"][0]
     assert outcome["robot_hand"] == "sdh" and outcome["true_task"] in outcome["task_probabilities"]
+
+
+def test_a_goal_distribution_is_served_in_proportion():
+    """Under 'bayes', p(o | e) and the grasp ranking are the goal-weighted mixtures of the single-task ones."""
+    demos = load_demos(MODELS)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=5)
+    cands = env.candidates()
+    skill = TaskGraspSkill("sdh", MODELS, seed=0)
+    single = {t: skill.select_object(cands, t).probabilities for t in ("handover", "playing")}
+    mixed = skill.select_object(cands, {"handover": 0.3, "playing": 0.7, "pouring": 0.0})
+    np.testing.assert_allclose(mixed.probabilities, 0.3 * single["handover"] + 0.7 * single["playing"], atol=1e-12)
+    assert mixed.index == int(np.argmax(mixed.probabilities))
+    # a one-hot distribution is the task itself, bit for bit
+    np.testing.assert_array_equal(skill.select_object(cands, {"tool_use": 1.0, "handover": 0.0}).probabilities,
+                                  skill.select_object(cands, "tool_use").probabilities)
+
+    # grasps: same seed, same hypotheses reached; each hypothesis' mixed probability is the weighted sum
+    sedan = next(c for c in cands if c.instance.object_class == "sedan")
+    ranked = {t: TaskGraspSkill("sdh", MODELS, seed=3).rank_grasps(sedan, t) for t in ("handover", "playing")}
+    both = TaskGraspSkill("sdh", MODELS, seed=3).rank_grasps(sedan, {"handover": 0.4, "playing": 0.6})
+
+    def key(g):
+        return (g.hypothesis, tuple(np.round(g.object_T_palm[:3, 3], 9)))
+
+    p = {t: {key(g): g.probability for g in r} for t, r in ranked.items()}
+    assert {key(g) for g in both} == set(p["handover"]) == set(p["playing"])
+    for g in both:
+        assert g.probability == pytest.approx(0.4 * p["handover"][key(g)] + 0.6 * p["playing"][key(g)], abs=1e-9)
+    assert [g.probability for g in both] == sorted((g.probability for g in both), reverse=True)
+
+    with pytest.raises(InvalidInputError, match="finite"):
+        skill.select_object(cands, {"handover": float("nan"), "playing": 0.5})
+    with pytest.raises(UnknownNameError):
+        skill.select_object(cands, {"juggling": 1.0})
+    with pytest.raises(UnknownNameError):
+        TaskGraspSkill("sdh", MODELS, decision="greedy")
+    env.close()
