@@ -371,3 +371,28 @@ def test_discretizer_state_protocol_refuses_what_it_cannot_restore() -> None:
         SoftDiscretizer.from_state({**state, "arrays": {**state["arrays"], "means_": np.zeros((5, 2))}})
     with pytest.raises(NotFittedError):
         GMMDiscretizer().get_state()
+
+
+def test_default_discretiser_keeps_positions_within_a_lump() -> None:
+    """A task that depends on where inside one of two lumps a feature lies (dish washing holds a mug low,
+    pouring high) is learnt with the default SOM states; Davies-Bouldin searched from K = 2 picks the two
+    lumps and loses it."""
+    from taskgrasp_skill.discretize.som import SOMDiscretizer
+
+    rng = np.random.default_rng(3)
+
+    def table(n: int) -> dict[str, np.ndarray]:
+        lump = rng.random(n) < 0.5
+        coc = rng.normal(size=(n, 3)) + np.where(lump[:, None], 0.0, 8.0) * np.array([1.0, 0.0, 0.0])
+        return {"T": (lump & (coc[:, 2] < -0.43)).astype(int), "coc": coc}  # the lower third of lump one
+
+    train, test = table(1500), table(600)
+
+    def auc(coc: Variable) -> float:
+        net = TaskNetwork([Variable.discrete("T", (0, 1)), coc], "T", random_state=0).fit(train)
+        return roc_auc_score(test["T"], net.predict_proba(test)[:, 1])
+
+    default = auc(Variable.continuous("coc", 3))
+    halves = auc(Variable.continuous("coc", 3, SOMDiscretizer(k_range=(2, 15), random_state=0)))
+    assert default > 0.95
+    assert halves < default - 0.1
