@@ -38,6 +38,7 @@ def _episodes(args: tuple[str, list[int], str | None]) -> list[dict]:
     out = []
     for s in seeds:
         env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=s)
+        skill.seed(s)  # per episode: results do not depend on how episodes are shared among workers
         o = run_episode(env, skill, s).to_dict()
         steps = sum(w.steps for w in skill.plan.waypoints) if skill.plan and skill.plan.grasp else 0
         t = time.perf_counter()  # baseline: the same number of env steps with a constant action

@@ -45,6 +45,7 @@ def _imitate(args: argparse.Namespace) -> int:
             for r in robots:  # the same seed gives the same table and demonstration for both hands
                 env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=r, demos=demos, task=args.task,
                                      seed=seed)
+                skills[r].seed(seed)
                 out = run_episode(env, skills[r], ep, recorder=recorder, noise=args.noise,
                                   constraints=not args.no_constraints)
                 env.close()

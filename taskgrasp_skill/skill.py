@@ -8,8 +8,8 @@ The paper's Section VI-F as a plug-in for any agent:
     act(obs)                                   the arm and finger actions that execute a* (Pinocchio IK)
 
 With `decision="bayes"` (the default) `plan_episode` serves the whole goal distribution w = p(t | e)
-instead of t* alone: o* = argmax_o sum_t w_t p(o | T_t = 1), and hypotheses are ranked and chosen by
-the w-weighted sums (`task_weights`); `decision="map"` is the paper's procedure above. Every select_*
+instead of t* alone: o* = argmax_o sum_t w_t p(T_t = 1 | o) (expected affordance), and hypotheses are
+ranked and chosen by the w-weighted sums (`task_weights`); `decision="map"` is the paper's procedure above. Every select_*
 method takes a task name or such a distribution.
 
 The skill talks to its world through a small interface (`SkillWorld`: the candidate objects and their
@@ -89,7 +89,7 @@ class GoalEstimate:
 
 @dataclass
 class ObjectChoice:
-    """p(o | t*) (or p(o | e) under a goal distribution) over the candidates and the chosen one."""
+    """p(o | t*) (or the normalised expected affordance under a goal distribution) over the candidates."""
 
     probabilities: np.ndarray
     index: int
@@ -178,6 +178,11 @@ class TaskGraspSkill:
         self._locked: np.ndarray | None = None
         self._last_fingers: np.ndarray | None = None
 
+    def seed(self, seed: int) -> None:
+        """Restart the skill's random stream (hypothesis draws, sensor noise): an episode seeded alike plans alike,
+        whatever ran before it."""
+        self.rng = np.random.default_rng(seed)
+
     def _check_models(self) -> None:
         """Refuse networks trained for another hand (their fcon width gives them away)."""
         for models, spec in ((self.human_models, self.human), (self.robot_models, self.hand)):
@@ -265,23 +270,34 @@ class TaskGraspSkill:
     def select_object(self, candidates: list[Candidate], task: "str | Mapping[str, float] | GoalEstimate") -> ObjectChoice:
         """p(o | t) over the candidates, from BN^R: each candidate's O features scored by p(o | T = 1).
 
-        For a goal distribution w, p(o | e) = sum_t w_t p(o | T_t = 1), each p(o | T_t = 1) normalised
-        over the candidates.
+        For a goal distribution w, each candidate is scored by its expected affordance
+        sum_t w_t p(T_t = 1 | o), normalised over the candidates. Not the mixture of the p(o | T_t = 1):
+        those say how typical an object is of a task's grasps, so under handover (which every object
+        affords) the most common class takes nearly all the mass and outweighs the one object that
+        affords the other likely task.
         """
         if not candidates:
             raise InvalidInputError("no candidate objects to choose from")
-        p = np.zeros(len(candidates))
-        for t, w in self.task_weights(task).items():
-            net = self._network(t)
-            logs = []
-            for c in candidates:
-                ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
-                logs.append(net.log_joint(ev, target_state=1) if ev else 0.0)
-            logs = np.asarray(logs)
-            q = np.exp(logs - logs.max())
-            p += w * q / q.sum()
+        weights = self.task_weights(task)
+        if len(weights) == 1:
+            net = self._network(next(iter(weights)))
+            logs = np.asarray([self._object_log_score(net, c) for c in candidates])
+            p = np.exp(logs - logs.max())
+            p /= p.sum()
+        else:
+            p = np.zeros(len(candidates))
+            for t, w in weights.items():
+                net = self._network(t)
+                for i, c in enumerate(candidates):
+                    ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
+                    p[i] += w * float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
+            p /= p.sum() if p.sum() > 0 else 1.0
         i = int(np.argmax(p))
         return ObjectChoice(p, i, candidates[i])
+
+    def _object_log_score(self, net, c: Candidate) -> float:
+        ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
+        return net.log_joint(ev, target_state=1) if ev else 0.0
 
     def rank_grasps(self, candidate: Candidate, task: "str | Mapping[str, float] | GoalEstimate") -> list[GraspChoice]:
         """Planner hypotheses on the object, each approached (collision queries) and scored by p(a | o, t).

@@ -123,15 +123,23 @@ def test_imitate_command_writes_a_recording(tmp_path, capsys):
 
 
 def test_a_goal_distribution_is_served_in_proportion():
-    """Under 'bayes', p(o | e) and the grasp ranking are the goal-weighted mixtures of the single-task ones."""
+    """Under 'bayes', objects are scored by expected affordance and grasps by the goal-weighted mixture."""
     demos = load_demos(MODELS)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=5)
     cands = env.candidates()
     skill = TaskGraspSkill("sdh", MODELS, seed=0)
-    single = {t: skill.select_object(cands, t).probabilities for t in ("handover", "playing")}
+
+    def affords(task: str, inst) -> float:  # p(T = 1 | o) straight from the robot's network
+        net = skill.robot_models.networks[task]
+        ev = {"obcl": inst.object_class, "size": inst.size, "conv": np.array([inst.convexity]),
+              "ecce": np.array([inst.eccentricity])}
+        return float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
+
+    expected = np.array([0.3 * affords("handover", c.instance) + 0.7 * affords("playing", c.instance) for c in cands])
     mixed = skill.select_object(cands, {"handover": 0.3, "playing": 0.7, "pouring": 0.0})
-    np.testing.assert_allclose(mixed.probabilities, 0.3 * single["handover"] + 0.7 * single["playing"], atol=1e-12)
-    assert mixed.index == int(np.argmax(mixed.probabilities))
+    np.testing.assert_allclose(mixed.probabilities, expected / expected.sum(), atol=1e-12)
+    assert mixed.index == int(np.argmax(expected))
+    assert cands[mixed.index].instance.object_class == "sedan"  # the one object that affords both
     # a one-hot distribution is the task itself, bit for bit
     np.testing.assert_array_equal(skill.select_object(cands, {"tool_use": 1.0, "handover": 0.0}).probabilities,
                                   skill.select_object(cands, "tool_use").probabilities)
@@ -156,4 +164,18 @@ def test_a_goal_distribution_is_served_in_proportion():
         skill.select_object(cands, {"juggling": 1.0})
     with pytest.raises(UnknownNameError):
         TaskGraspSkill("sdh", MODELS, decision="greedy")
+    env.close()
+
+
+def test_a_reseeded_skill_plans_alike_whatever_ran_before():
+    demos = load_demos(MODELS)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=5)
+    sedan = next(c for c in env.candidates() if c.instance.object_class == "sedan")
+    a, b = TaskGraspSkill("sdh", MODELS, seed=0), TaskGraspSkill("sdh", MODELS, seed=1)
+    b.rank_grasps(sedan, "handover")  # b has drawn hypotheses before
+    a.seed(7)
+    b.seed(7)
+    ra, rb = a.rank_grasps(sedan, "playing"), b.rank_grasps(sedan, "playing")
+    assert [g.hypothesis for g in ra] == [g.hypothesis for g in rb]
+    np.testing.assert_array_equal([g.probability for g in ra], [g.probability for g in rb])
     env.close()
