@@ -177,5 +177,6 @@ def test_a_reseeded_skill_plans_alike_whatever_ran_before():
     b.seed(7)
     ra, rb = a.rank_grasps(sedan, "playing"), b.rank_grasps(sedan, "playing")
     assert [g.hypothesis for g in ra] == [g.hypothesis for g in rb]
-    np.testing.assert_array_equal([g.probability for g in ra], [g.probability for g in rb])
+    # equal to rounding: the networks' inference caches, warmed by b's first call, may sum in another order
+    np.testing.assert_allclose([g.probability for g in ra], [g.probability for g in rb], rtol=1e-9, atol=1e-15)
     env.close()
