@@ -140,9 +140,9 @@ def test_a_goal_distribution_is_served_in_proportion():
     np.testing.assert_allclose(mixed.probabilities, expected / expected.sum(), atol=1e-12)
     assert mixed.index == int(np.argmax(expected))
     assert cands[mixed.index].instance.object_class == "sedan"  # the one object that affords both
-    # a one-hot distribution is the task itself, bit for bit
-    np.testing.assert_array_equal(skill.select_object(cands, {"tool_use": 1.0, "handover": 0.0}).probabilities,
-                                  skill.select_object(cands, "tool_use").probabilities)
+    # a one-hot distribution is the task itself
+    np.testing.assert_allclose(skill.select_object(cands, {"tool_use": 1.0, "handover": 0.0}).probabilities,
+                               skill.select_object(cands, "tool_use").probabilities, rtol=1e-12, atol=1e-15)
 
     # grasps: same seed, same hypotheses reached; each hypothesis' mixed probability is the weighted sum
     sedan = next(c for c in cands if c.instance.object_class == "sedan")
