@@ -49,6 +49,16 @@ MIN_GOAL_WEIGHT = 0.02
 DECISIONS = ("map", "bayes")
 
 
+def _usable(net, evidence: Mapping) -> dict:
+    """The evidence restricted to the network's feature variables (never its target)."""
+    return {k: v for k, v in evidence.items() if k in net.variables_ and k != net.target}
+
+
+def _affords(net, evidence: Mapping) -> float:
+    """p(T = 1 | evidence) from a task network."""
+    return float(net.posterior(net.target, _usable(net, evidence))[list(net.classes_).index(1)])
+
+
 @dataclass(frozen=True)
 class Candidate:
     """An object the robot may pick: its instance, its world pose, and the world's id for it."""
@@ -231,9 +241,7 @@ class TaskGraspSkill:
             raise InvalidInputError("observe a demonstration (or pass evidence) before infer_goal")
         per = {}
         for task, net in self.human_models.networks.items():
-            use = {k: v for k, v in ev.items() if k in net.variables_ and k != net.target}
-            p = net.posterior(net.target, use)
-            per[task] = float(p[list(net.classes_).index(1)])
+            per[task] = _affords(net, ev)
         total = sum(per.values())
         probs = {t: (p / total if total > 0 else 1.0 / len(per)) for t, p in per.items()}
         return GoalEstimate(probs, max(probs, key=probs.get), per)
@@ -281,23 +289,18 @@ class TaskGraspSkill:
         weights = self.task_weights(task)
         if len(weights) == 1:
             net = self._network(next(iter(weights)))
-            logs = np.asarray([self._object_log_score(net, c) for c in candidates])
+            evs = [_usable(net, self._object_evidence(c.instance)) for c in candidates]
+            logs = np.asarray([net.log_joint(ev, target_state=1) if ev else 0.0 for ev in evs])
             p = np.exp(logs - logs.max())
             p /= p.sum()
         else:
             p = np.zeros(len(candidates))
             for t, w in weights.items():
                 net = self._network(t)
-                for i, c in enumerate(candidates):
-                    ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
-                    p[i] += w * float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
+                p += w * np.array([_affords(net, self._object_evidence(c.instance)) for c in candidates])
             p /= p.sum() if p.sum() > 0 else 1.0
         i = int(np.argmax(p))
         return ObjectChoice(p, i, candidates[i])
-
-    def _object_log_score(self, net, c: Candidate) -> float:
-        ev = {k: v for k, v in self._object_evidence(c.instance).items() if k in net.variables_}
-        return net.log_joint(ev, target_state=1) if ev else 0.0
 
     def rank_grasps(self, candidate: Candidate, task: "str | Mapping[str, float] | GoalEstimate") -> list[GraspChoice]:
         """Planner hypotheses on the object, each approached (collision queries) and scored by p(a | o, t).
@@ -314,7 +317,7 @@ class TaskGraspSkill:
         weights = np.array([h.weight for h in plan])
         picks = self.rng.choice(len(plan), size=min(self.n_hypotheses, len(plan)), replace=False,
                                 p=weights / weights.sum())
-        o_ev = {k: v for k, v in self._object_evidence(obj).items() if k in net.variables_}
+        o_ev = _usable(net, self._object_evidence(obj))
         out = []
         for k in picks:
             h = plan[int(k)]
@@ -326,11 +329,10 @@ class TaskGraspSkill:
             advance = world.palm_gap()
             a_ev = {"dir": canonical_quaternion(_quat(trigger)), "npos": trigger[:3, 3] / np.linalg.norm(trigger[:3, 3]),
                     "radius": np.array([np.linalg.norm(trigger[:3, 3] + advance * trigger[:3, 2])])}
-            ev = o_ev | {k: v for k, v in a_ev.items() if k in net.variables_}
+            ev = o_ev | _usable(net, a_ev)
             out.append(GraspChoice(h, trigger, advance, net.log_joint(ev, target_state=1)))
             if len(nets) > 1:
-                out[-1].task_log_scores = {t: n.log_joint({k: v for k, v in ev.items() if k in n.variables_},
-                                                          target_state=1) for t, n in nets.items()}
+                out[-1].task_log_scores = {t: n.log_joint(_usable(n, ev), target_state=1) for t, n in nets.items()}
         if not out:
             raise InvalidInputError(f"no grasp hypothesis reaches the {obj.object_class}")
         if len(nets) > 1:
@@ -477,12 +479,9 @@ class TaskGraspSkill:
             return
         g.affordance = 0.0
         for t, w in weights.items():
-            net = self._network(t)
-            ev = {k: v for k, v in feats.items() if k in net.variables_ and k != net.target}
-            g.affordance += w * float(net.posterior(net.target, ev)[list(net.classes_).index(1)])
+            g.affordance += w * _affords(self._network(t), feats)
         net = self._network(max(weights, key=weights.get))
-        ev = {k: v for k, v in feats.items() if k in net.variables_ and k != net.target}
-        g.full_log_score = net.log_joint(ev, target_state=1)
+        g.full_log_score = net.log_joint(_usable(net, feats), target_state=1)
         g.features = feats
         if not g.stable:
             g.reason = "shoves the object in simulation" if shoved else "slips in simulation"
