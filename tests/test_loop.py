@@ -176,7 +176,10 @@ def test_a_reseeded_skill_plans_alike_whatever_ran_before():
     a.seed(7)
     b.seed(7)
     ra, rb = a.rank_grasps(sedan, "playing"), b.rank_grasps(sedan, "playing")
-    assert [g.hypothesis for g in ra] == [g.hypothesis for g in rb]
-    # equal to rounding: the networks' inference caches, warmed by b's first call, may sum in another order
-    np.testing.assert_allclose([g.probability for g in ra], [g.probability for g in rb], rtol=1e-9, atol=1e-15)
+    # the same hypotheses reached, each with the same probability up to rounding (the networks' inference
+    # caches, warmed by b's first call, may sum in another order, which reorders exact ties)
+    pa = {(g.hypothesis, tuple(np.round(g.object_T_palm[:3, 3], 9))): g.probability for g in ra}
+    pb = {(g.hypothesis, tuple(np.round(g.object_T_palm[:3, 3], 9))): g.probability for g in rb}
+    assert pa.keys() == pb.keys() and len(pa) == len(ra)
+    np.testing.assert_allclose([pa[k] for k in pa], [pb[k] for k in pa], rtol=1e-9, atol=1e-15)
     env.close()
