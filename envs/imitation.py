@@ -23,7 +23,7 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.observables import Observable, sensor
 
-from taskgrasp_skill.envs.grasp_world import Contact
+from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld
 from taskgrasp_skill.envs.objects import OBJECT_CLASSES, ObjectInstance, get_generator, make_object
 from taskgrasp_skill.envs.objects.robosuite_object import TaskGraspObject
 from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
@@ -254,6 +254,7 @@ class TaskGraspImitation(ManipulationEnv):
         self._human_mocap = m.body_mocapid[m.body(HUMAN + "mocap").id]
         self._human_fingers = np.array([m.jnt_qposadr[m.joint(HUMAN + n).id] for n in self.human.joint_names])
         self._human_act = np.array([m.actuator(f"{HUMAN}{j.name}_servo").id for j in self.human.independent_joints])
+        self._human_act_qadr = np.array([m.jnt_qposadr[m.joint(HUMAN + j.name).id] for j in self.human.independent_joints])
         self._human_geoms = np.array([g for g in range(m.ngeom) if m.body(m.geom_bodyid[g]).name.startswith(HUMAN)])
         self.arm_qadr = np.array([m.jnt_qposadr[m.joint(f"robot0_joint{i}").id] for i in range(1, 8)])
         hand = get_hand(self.robot_hand)
@@ -345,7 +346,11 @@ class TaskGraspImitation(ManipulationEnv):
         q_arm = d.qpos[self.arm_qadr].copy()
         self.demo_frames = []
         dt = m.opt.timestep
-        n_move, n_close, n_hold = int(0.6 / dt), int(0.5 / dt), int(0.2 / dt)
+        # the human closes as in the database's trial: the palm pressed on past first contact while the
+        # fingers close, then the grip stiffened (lock); a bare close leaves the palm off the object and
+        # the perceived contacts (free volume, contact centre) unlike those the networks were trained on
+        travel = self._demo_squeeze()
+        n_move, n_close, n_hold = int(0.6 / dt), int(0.3 / dt), int(0.2 / dt)
         for i in range(n_move + n_close + n_hold):
             if i < n_move:
                 s = (i + 1) / n_move
@@ -356,6 +361,13 @@ class TaskGraspImitation(ManipulationEnv):
             elif i < n_move + n_close:
                 s = min(1.0, (i - n_move + 1) / (0.6 * n_close))
                 d.ctrl[self._human_act] = (1 - s) * np.asarray(pre.open) + s * np.asarray(pre.closed)
+                T = trigger.copy()
+                T[:3, 3] += travel * (3 * s**2 - 2 * s**3) * trigger[:3, 2]
+                self.set_human_palm(T)
+            elif i == n_move + n_close:
+                q = d.qpos[self._human_act_qadr]
+                delta = 0.7 * spec.force_limits / spec.gains
+                d.ctrl[self._human_act] = np.clip(q + np.sign(d.ctrl[self._human_act] - q) * delta, spec.lower, spec.upper)
             mujoco.mj_step(m, d)
             self._hold_arm(q_arm)
             if i % 10 == 0:
@@ -375,6 +387,15 @@ class TaskGraspImitation(ManipulationEnv):
         mujoco.mj_forward(m, d)
         self._settle(0.1)
         return obs
+
+    def _demo_squeeze(self) -> float:
+        """How far the demonstrating palm presses on while closing: the database trial's squeeze travel for
+        the palm's gap to the object at the trigger pose (a kinematic probe in the object's grasp world)."""
+        world = GraspWorld(self.human, self.demo_instance)
+        world.set_fingers(np.asarray(self.human.preshape(self.demo.preshape).open))
+        world.set_palm_pose(np.asarray(self.demo.object_T_palm_trigger))
+        mujoco.mj_forward(world.model, world.data)  # the probe starts from the palm's site pose
+        return GraspWorld.squeeze_travel(world.palm_gap())
 
     def _perceive_demo(self, world_T_trigger: np.ndarray, world_T_obj0: np.ndarray) -> dict:
         """What a perception system extracts from the demo: contacts, palm poses, fingers (object frame)."""

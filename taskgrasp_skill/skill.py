@@ -415,8 +415,17 @@ class TaskGraspSkill:
             return False
         ik = self.arm.solve(base_T_world @ world_T_grasp, ik_pre.q, restarts=0)
         if not ik.success:
-            g.reason = "grasp pose out of reach"
-            return False
+            # warm-started from the pregrasp, the solver can stall on a joint limit (the wrist's, in side
+            # grasps close to the base) though the grasp pose is reachable: solve it afresh, then the
+            # pregrasp from it, so both lie on one branch
+            ik = self.arm.solve(base_T_world @ world_T_grasp, q0, seed=attempt + 1)
+            if not ik.success:
+                g.reason = "grasp pose out of reach"
+                return False
+            ik_pre = self.arm.solve(base_T_world @ world_T_pre, ik.q, restarts=0)
+            if not ik_pre.success:
+                g.reason = "pregrasp pose out of reach"
+                return False
         if any(world.configuration_collides(ik.q, self.hand.synergy(s, pre.name), ignore_body=candidate.body)
                for s in (0.0, 0.5, 1.0)):
             # open, half and fully closed: closing fingers must not sweep through the table either
@@ -426,6 +435,9 @@ class TaskGraspSkill:
             g.reason = "the pregrasp pose collides"
             return False
         path = self._approach_path(base_T_world @ world_T_grasp, ik_pre.q)
+        if path is None:
+            g.reason = "the straight approach leaves the arm's reach"
+            return False
         # the motion, not just its end points: the way to the pregrasp (joint interpolation) and the
         # straight approach must not sweep the open hand through the table or the other objects
         sweep = [(1 - s) * q0 + s * ik_pre.q for s in np.linspace(0.1, 0.9, 9)] + path[:-1]
@@ -436,13 +448,17 @@ class TaskGraspSkill:
         g.feasible, g.q_pregrasp, g.q_grasp, g.approach = True, ik_pre.q, ik.q, path
         return True
 
-    def _approach_path(self, base_T_grasp: np.ndarray, q_pre: np.ndarray, n: int = 5) -> list[np.ndarray]:
-        """Joint configurations along the straight line from the pregrasp to the grasp pose (IK, warm-started)."""
+    def _approach_path(self, base_T_grasp: np.ndarray, q_pre: np.ndarray, n: int = 5) -> list[np.ndarray] | None:
+        """Joint configurations along the straight line from the pregrasp to the grasp pose (IK, warm-started);
+        None if a point of the line is not reached."""
         out, q = [], q_pre
         for s in np.linspace(0.0, 1.0, n + 1)[1:]:
             T = base_T_grasp.copy()
             T[:3, 3] -= (1.0 - s) * PREGRASP_BACKOFF * base_T_grasp[:3, 2]
-            q = self.arm.solve(T, q, restarts=0).q
+            res = self.arm.solve(T, q, restarts=0)
+            if not res.success:
+                return None
+            q = res.q
             out.append(q)
         return out
 

@@ -183,3 +183,34 @@ def test_a_reseeded_skill_plans_alike_whatever_ran_before():
     assert pa.keys() == pb.keys() and len(pa) == len(ra)
     np.testing.assert_allclose([pa[k] for k in pa], [pb[k] for k in pa], rtol=1e-9, atol=1e-15)
     env.close()
+
+
+def test_the_demonstration_reproduces_its_database_grasp():
+    """The human in the scene grasps as the database trial did (palm pressed on while closing, grip locked), so
+    BN^H sees the features it was trained on; checked against the trial redone in the object's own grasp world.
+    Contacts are chaotic, so single grasps may differ: the typical (median) difference is what is asserted."""
+    from taskgrasp_skill.envs.grasp_world import GraspWorld
+    from taskgrasp_skill.hands import get_hand
+    from taskgrasp_skill.trials import compute_features, volume_samples
+
+    human = get_hand("human")
+    skill = TaskGraspSkill("sdh")
+    diffs = []
+    for demo in load_demos(MODELS)[::20]:
+        env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=[demo], seed=0)
+        seen = skill.observe(env.demo_observation)
+        env.close()
+        obj, pre = demo.instance(), human.preshape(demo.preshape)
+        w = GraspWorld(human, obj)
+        w.set_fingers(np.asarray(pre.open))
+        w.set_palm_pose(np.asarray(demo.object_T_palm_trigger))
+        mujoco.mj_forward(w.model, w.data)
+        w.grasp(np.asarray(pre.closed), advance=GraspWorld.squeeze_travel(w.palm_gap()))
+        object_T_palm = np.linalg.inv(w.object_pose()) @ w.palm_pose()
+        ref = compute_features(obj, human, w.hand_object_contacts(), object_T_palm,
+                               np.asarray(demo.object_T_palm_trigger), w.finger_q(), volume_samples(obj))
+        diffs.append((abs(seen["fvol"][0] - ref["fvol"][0]), np.linalg.norm(seen["coc"] - ref["coc"]),
+                      abs(seen["radius"][0] - ref["radius"][0])))
+    fvol, coc, radius = np.median(np.array(diffs), axis=0)
+    # without the squeeze the medians are about 0.06, 0.016 m and 0.007 m
+    assert fvol < 0.035 and coc < 0.013 and radius < 0.004, (fvol, coc, radius)
