@@ -40,6 +40,7 @@ from taskgrasp_skill.trials import compute_features, volume_samples
 OBJECT_FEATURES = ("obcl", "size", "conv", "ecce")
 PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
+HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
 # Serving a goal distribution: tasks below this share of the probability are dropped (each costs network
 # evaluations per hypothesis and cannot change the choice by more than its weight).
@@ -362,39 +363,52 @@ class TaskGraspSkill:
         and lift-tested in a grasp world on the object model resting on its supports (`Candidate.supports`),
         and scored with every feature: the affordance p(T = 1 | o, a, c) (for a goal distribution, its
         weighted sum over the tasks). The chosen grasp is the stable one of highest affordance, the most
-        robust (perturbation pushes survived) among equals.
+        robust (perturbation pushes survived) among equals. If none holds, a fresh draw of hypotheses is
+        tried (up to HYPOTHESIS_BATCHES draws); the returned ranking lists every draw's, in order.
         """
-        ranked = self.rank_grasps(candidate, task)
         base_T_world = invert(world.robot_base_pose())
         q0 = world.arm_q()
         world_T_base = world.robot_base_pose()
         towards = candidate.world_T_object[:2, 3] - world_T_base[:2, 3]
         towards /= max(np.linalg.norm(towards), 1e-9)
-        reachable: list[GraspChoice] = []
-        attempts = 0
-        for g in ranked:
-            if attempts >= self.max_ik_attempts or len(reachable) >= self.n_simulated:
-                break
-            z = (candidate.world_T_object @ g.object_T_palm)[:3, 2]
-            # cheap geometric screens before any IK: a palm moving upwards comes from under the table; a
-            # sideways approach that does not point away from the robot needs the arm to reach round the
-            # object (the Panda cannot: IK fails on nearly all of them, at ~30 ms each)
-            if z[2] > 0.5:
-                g.reason = "approach from below the table"
-                continue
-            if np.linalg.norm(z[:2]) > 0.6 and float(z[:2] @ towards) < 0.3 * np.linalg.norm(z[:2]):
-                g.reason = "sideways approach from beyond the object"
-                continue
-            attempts += 1
-            if self._reach(candidate, g, base_T_world, q0, world, attempts):
-                reachable.append(g)
-        if not reachable:
-            return ranked, None
         weights = self.task_weights(task)
         sim = GraspWorld(self.hand, candidate.instance, supports=candidate.supports)
         samples = volume_samples(candidate.instance)
-        for g in reachable:
-            self._simulate(sim, samples, candidate.instance, g, weights)
+        ranked: list[GraspChoice] = []
+        reachable: list[GraspChoice] = []
+        # if no simulated hypothesis holds, a fresh draw of hypotheses is ranked and tried, up to
+        # HYPOTHESIS_BATCHES draws: executing a grasp that slipped in simulation drops the object
+        for k in range(HYPOTHESIS_BATCHES):
+            try:
+                batch = self.rank_grasps(candidate, task)
+            except InvalidInputError:
+                if k == 0:
+                    raise
+                break
+            ranked += batch
+            attempts, simulated = 0, 0
+            for g in batch:
+                if attempts >= self.max_ik_attempts or simulated >= self.n_simulated:
+                    break
+                z = (candidate.world_T_object @ g.object_T_palm)[:3, 2]
+                # cheap geometric screens before any IK: a palm moving upwards comes from under the table; a
+                # sideways approach that does not point away from the robot needs the arm to reach round the
+                # object (the Panda cannot: IK fails on nearly all of them, at ~30 ms each)
+                if z[2] > 0.5:
+                    g.reason = "approach from below the table"
+                    continue
+                if np.linalg.norm(z[:2]) > 0.6 and float(z[:2] @ towards) < 0.3 * np.linalg.norm(z[:2]):
+                    g.reason = "sideways approach from beyond the object"
+                    continue
+                attempts += 1
+                if self._reach(candidate, g, base_T_world, q0, world, attempts):
+                    reachable.append(g)
+                    simulated += 1
+                    self._simulate(sim, samples, candidate.instance, g, weights)
+            if any(g.stable for g in reachable):
+                break
+        if not reachable:
+            return ranked, None
         # affordance to two decimals (the networks' posteriors saturate near 1), then robustness
         best = min(reachable, key=lambda g: (not g.stable, -round(g.affordance, 2), -g.quality, -g.log_score))
         return ranked, best

@@ -214,3 +214,32 @@ def test_the_demonstration_reproduces_its_database_grasp():
     fvol, coc, radius = np.median(np.array(diffs), axis=0)
     # without the squeeze the medians are about 0.06, 0.016 m and 0.007 m
     assert fvol < 0.035 and coc < 0.013 and radius < 0.004, (fvol, coc, radius)
+
+
+def test_fresh_hypotheses_are_drawn_only_while_none_holds(monkeypatch):
+    """No simulated grasp holds: every allowed draw is tried and the grasp chosen is still the one the arm reaches.
+    One holds: a single draw is enough."""
+    from taskgrasp_skill import skill as skill_module
+
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", seed=5)
+    sedan = next(c for c in env.candidates() if c.instance.object_class == "sedan")
+    sk = TaskGraspSkill("sdh", MODELS, n_hypotheses=40, n_simulated=2)
+    draws = []
+    real_rank = TaskGraspSkill.rank_grasps
+
+    def counting_rank(self, *args):
+        draws.append(1)
+        return real_rank(self, *args)
+
+    monkeypatch.setattr(TaskGraspSkill, "rank_grasps", counting_rank)
+    for holds, n_draws in ((False, skill_module.HYPOTHESIS_BATCHES), (True, 1)):
+        def fake_simulate(self, sim, samples, obj, g, weights, holds=holds):
+            g.stable, g.affordance, g.quality = holds, 0.5, 0.0
+
+        monkeypatch.setattr(TaskGraspSkill, "_simulate", fake_simulate)
+        draws.clear()
+        ranked, best = sk.select_grasp(sedan, "handover", env)
+        assert len(draws) == n_draws
+        assert best is not None and best.feasible and best.stable == holds
+        assert sum(g.feasible for g in ranked) >= 1
+    env.close()
