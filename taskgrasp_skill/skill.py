@@ -423,22 +423,18 @@ class TaskGraspSkill:
         if not self.arm.within_reach(base_T_world @ world_T_pre):
             g.reason = "pregrasp pose beyond the arm's reach"
             return False
-        ik_pre = self.arm.solve(base_T_world @ world_T_pre, q0, seed=attempt + 1)
-        if not ik_pre.success:
+        base_T_pre, base_T_grasp = base_T_world @ world_T_pre, base_T_world @ world_T_grasp
+        ik_pre, ik = self._ik_pair(base_T_pre, base_T_grasp, q0, attempt + 1)
+        if ik_pre is None:
             g.reason = "pregrasp pose out of reach"
             return False
-        ik = self.arm.solve(base_T_world @ world_T_grasp, ik_pre.q, restarts=0)
-        if not ik.success:
+        if ik is None:
             # warm-started from the pregrasp, the solver can stall on a joint limit (the wrist's, in side
             # grasps close to the base) though the grasp pose is reachable: solve it afresh, then the
             # pregrasp from it, so both lie on one branch
-            ik = self.arm.solve(base_T_world @ world_T_grasp, q0, seed=attempt + 1)
-            if not ik.success:
-                g.reason = "grasp pose out of reach"
-                return False
-            ik_pre = self.arm.solve(base_T_world @ world_T_pre, ik.q, restarts=0)
-            if not ik_pre.success:
-                g.reason = "pregrasp pose out of reach"
+            ik, ik_pre = self._ik_pair(base_T_grasp, base_T_pre, q0, attempt + 1)
+            if ik is None or ik_pre is None:
+                g.reason = "grasp pose out of reach" if ik is None else "pregrasp pose out of reach"
                 return False
         if any(world.configuration_collides(ik.q, self.hand.synergy(s, pre.name), ignore_body=candidate.body)
                for s in (0.0, 0.5, 1.0)):
@@ -461,6 +457,16 @@ class TaskGraspSkill:
             return False
         g.feasible, g.q_pregrasp, g.q_grasp, g.approach = True, ik_pre.q, ik.q, path
         return True
+
+    def _ik_pair(self, base_T_first: np.ndarray, base_T_second: np.ndarray, q0: np.ndarray,
+                 seed: int) -> tuple:
+        """IK of the first pose (random restarts from q0), then of the second warm-started from it; None for
+        a pose not reached."""
+        first = self.arm.solve(base_T_first, q0, seed=seed)
+        if not first.success:
+            return None, None
+        second = self.arm.solve(base_T_second, first.q, restarts=0)
+        return first, (second if second.success else None)
 
     def _approach_path(self, base_T_grasp: np.ndarray, q_pre: np.ndarray, n: int = 5) -> list[np.ndarray] | None:
         """Joint configurations along the straight line from the pregrasp to the grasp pose (IK, warm-started);
