@@ -40,6 +40,7 @@ from taskgrasp_skill.trials import compute_features, volume_samples
 OBJECT_FEATURES = ("obcl", "size", "conv", "ecce")
 PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
+AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
 # Serving a goal distribution: tasks below this share of the probability are dropped (each costs network
@@ -362,8 +363,9 @@ class TaskGraspSkill:
         reachable hypotheses (IK and collision checks of the whole motion, in ranking order) are closed
         and lift-tested in a grasp world on the object model resting on its supports (`Candidate.supports`),
         and scored with every feature: the affordance p(T = 1 | o, a, c) (for a goal distribution, its
-        weighted sum over the tasks). The chosen grasp is the stable one of highest affordance, the most
-        robust (perturbation pushes survived) among equals. If none holds, a fresh draw of hypotheses is
+        weighted sum over the tasks). The chosen grasp is a stable one within AFFORDANCE_TIE of the highest
+        affordance, the most robust (perturbation pushes survived) of those, and among equally robust ones the
+        most typical of the task's grasps (log p(o, a, c, T = 1)). If none holds, a fresh draw of hypotheses is
         tried (up to HYPOTHESIS_BATCHES draws); the returned ranking lists every draw's, in order.
         """
         base_T_world = invert(world.robot_base_pose())
@@ -409,8 +411,14 @@ class TaskGraspSkill:
                 break
         if not reachable:
             return ranked, None
-        # affordance to two decimals (the networks' posteriors saturate near 1), then robustness
-        best = min(reachable, key=lambda g: (not g.stable, -round(g.affordance, 2), -g.quality, -g.log_score))
+        # the networks' posteriors saturate (on the car nearly every top grasp gets the same p(playing = 1 |
+        # o, a, c)), so near-equal affordances are ties, decided by robustness, then by how typical the whole
+        # simulated grasp is of the task's grasps, log p(o, a, c, T = 1): among grasps of one posterior it
+        # separates the car grasps whose fingers reach the wheels from those that leave them free
+        pool = [g for g in reachable if g.stable] or reachable
+        top = max(g.affordance for g in pool)
+        pool = [g for g in pool if g.affordance >= top - AFFORDANCE_TIE]
+        best = min(pool, key=lambda g: (-g.quality, -g.full_log_score))
         return ranked, best
 
     def _reach(self, candidate: Candidate, g: GraspChoice, base_T_world: np.ndarray, q0: np.ndarray,

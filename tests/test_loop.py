@@ -243,3 +243,33 @@ def test_fresh_hypotheses_are_drawn_only_while_none_holds(monkeypatch):
         assert best is not None and best.feasible and best.stable == holds
         assert sum(g.feasible for g in ranked) >= 1
     env.close()
+
+
+def test_the_chosen_grasp_is_the_most_robust_of_the_near_best_affordances(monkeypatch):
+    """Stable grasps within AFFORDANCE_TIE of the best affordance tie; robustness, then log p(o, a, c, T = 1)
+    decide; checked against a brute-force pick over what was simulated."""
+    from taskgrasp_skill import skill as skill_module
+
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", seed=5)
+    sedan = next(c for c in env.candidates() if c.instance.object_class == "sedan")
+    rng = np.random.default_rng(3)
+    simulated = []
+
+    def fake_simulate(self, sim, samples, obj, g, weights):
+        g.stable = bool(rng.random() < 0.7)
+        g.affordance = float(rng.choice([0.9, 0.93, 0.96, 0.5]))
+        g.quality = float(rng.choice([0.5, 1.0]))
+        g.full_log_score = float(rng.normal(30.0, 5.0))
+        simulated.append(g)
+
+    monkeypatch.setattr(TaskGraspSkill, "_simulate", fake_simulate)
+    sk = TaskGraspSkill("sdh", MODELS, n_hypotheses=60, n_simulated=8)
+    for _ in range(3):
+        simulated.clear()
+        _, best = sk.select_grasp(sedan, "playing", env)
+        stable = [g for g in simulated if g.stable]
+        assert stable, "the fake simulation made nothing stable"
+        near = [g for g in stable if g.affordance >= max(s.affordance for s in stable) - skill_module.AFFORDANCE_TIE]
+        expected = sorted(near, key=lambda g: (g.quality, g.full_log_score))[-1]
+        assert best is expected
+    env.close()
