@@ -361,10 +361,7 @@ class GraspWorld:
         A servo at its force limit has no stiffness; a target `delta` beyond the contact posture
         gives a preload of kp * delta and full stiffness against disturbances.
         """
-        q = self.finger_q()
-        direction = np.sign(self.data.ctrl - q)
-        delta = 0.7 * self.hand.force_limits / self.hand.gains
-        self.data.ctrl[:] = np.clip(q + direction * delta, self.hand.lower, self.hand.upper)
+        self.data.ctrl[:] = self.hand.locked_targets(self.finger_q(), self.data.ctrl)
 
     def hand_object_contacts(self) -> list[Contact]:
         """Current hand-object contacts, positions and normals in the object frame (normal into the object)."""

@@ -365,9 +365,7 @@ class TaskGraspImitation(ManipulationEnv):
                 T[:3, 3] += travel * (3 * s**2 - 2 * s**3) * trigger[:3, 2]
                 self.set_human_palm(T)
             elif i == n_move + n_close:
-                q = d.qpos[self._human_act_qadr]
-                delta = 0.7 * spec.force_limits / spec.gains
-                d.ctrl[self._human_act] = np.clip(q + np.sign(d.ctrl[self._human_act] - q) * delta, spec.lower, spec.upper)
+                d.ctrl[self._human_act] = spec.locked_targets(d.qpos[self._human_act_qadr], d.ctrl[self._human_act])
             mujoco.mj_step(m, d)
             self._hold_arm(q_arm)
             if i % 10 == 0:

@@ -164,6 +164,14 @@ class HandSpec:
         """Servo torque limit of each independent joint (N m)."""
         return self.force_limit * self.strength_factors
 
+    def locked_targets(self, q: np.ndarray, toward: np.ndarray) -> np.ndarray:
+        """Servo targets that stiffen a grip at posture `q`: 70% of each servo's torque limit past it, towards
+        the targets it was closing to (a servo at its force limit has no stiffness; a target that far past
+        the contact posture gives a preload of kp * delta and full stiffness against disturbances)."""
+        q = np.asarray(q, dtype=float)
+        delta = 0.7 * self.force_limits / self.gains
+        return np.clip(q + np.sign(np.asarray(toward, dtype=float) - q) * delta, self.lower, self.upper)
+
     def link(self, name: str) -> Link:
         """The link called `name`."""
         for link in self.links:

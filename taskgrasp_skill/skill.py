@@ -32,7 +32,7 @@ from taskgrasp_skill.envs.transforms import invert
 from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, SimulationError, UnknownNameError, check_name
 from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, features_for
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
-from taskgrasp_skill.kinematics import ArmKinematics
+from taskgrasp_skill.kinematics import ArmKinematics, IKResult
 from taskgrasp_skill.planner import GraspHypothesis, plan_grasps, start_distance
 from taskgrasp_skill.train import HandModels, default_models_dir
 from taskgrasp_skill.trials import compute_features, volume_samples
@@ -452,7 +452,7 @@ class TaskGraspSkill:
         if world.configuration_collides(ik_pre.q, np.asarray(pre.open)):
             g.reason = "the pregrasp pose collides"
             return False
-        path = self._approach_path(base_T_world @ world_T_grasp, ik_pre.q)
+        path = self._approach_path(base_T_grasp, ik_pre.q)
         if path is None:
             g.reason = "the straight approach leaves the arm's reach"
             return False
@@ -467,7 +467,7 @@ class TaskGraspSkill:
         return True
 
     def _ik_pair(self, base_T_first: np.ndarray, base_T_second: np.ndarray, q0: np.ndarray,
-                 seed: int) -> tuple:
+                 seed: int) -> tuple[IKResult | None, IKResult | None]:
         """IK of the first pose (random restarts from q0), then of the second warm-started from it; None for
         a pose not reached."""
         first = self.arm.solve(base_T_first, q0, seed=seed)
@@ -601,8 +601,7 @@ class TaskGraspSkill:
                 # they stopped at, so the servos keep stiffness instead of sitting at their force limit
                 current = world.finger_q() if world is not None else self._last_fingers
                 target = self._last_fingers if self._last_fingers is not None else current
-                delta = 0.7 * self.hand.force_limits / self.hand.gains
-                self._locked = np.clip(current + np.sign(target - current) * delta, self.hand.lower, self.hand.upper)
+                self._locked = self.hand.locked_targets(current, target)
             fingers = self._locked
         else:
             prev_f = prev.fingers if prev is not None and prev.fingers is not None else wp.fingers
