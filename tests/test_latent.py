@@ -173,13 +173,16 @@ def test_model_em_keeps_means_at_inducing_points(fitted):
 def test_one_hot_inverse_is_the_gp_mean_at_the_inducing_point(fitted):
     model, Y = fitted
     expected = _dense_gp_mean(model, Y, model.inducing_inputs_)
-    np.testing.assert_allclose(model.inverse_transform(np.eye(model.n_states_)), expected, atol=1e-8)
-    np.testing.assert_allclose(model.means_, expected, atol=1e-8)
+    # the two sides solve differently conditioned systems (inducing-point vs dense kernel matrices): they agree
+    # to ~1e-8 on values of order 1, depending on the BLAS build and its threads, so 1e-6 is the tolerance
+    tol = 1e-6
+    np.testing.assert_allclose(model.inverse_transform(np.eye(model.n_states_)), expected, atol=tol)
+    np.testing.assert_allclose(model.means_, expected, atol=tol)
     P = model.transform(Y[:10])
     np.testing.assert_allclose(
-        model.inverse_transform(P), _dense_gp_mean(model, Y, P @ model.inducing_inputs_), atol=1e-8
+        model.inverse_transform(P), _dense_gp_mean(model, Y, P @ model.inducing_inputs_), atol=tol
     )
-    np.testing.assert_allclose(model.inverse_transform(P, "most_likely"), expected[P.argmax(1)], atol=1e-8)
+    np.testing.assert_allclose(model.inverse_transform(P, "most_likely"), expected[P.argmax(1)], atol=tol)
 
 
 def test_memberships_and_log_density(fitted):
