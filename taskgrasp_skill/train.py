@@ -8,7 +8,7 @@ and the binary task variable T is learned (Chow-Liu start, BIC hill climbing, BD
 A fixed share of the human hand's labelled grasps (by a hash of their id) is held out of training:
 those are the demonstrations of the imitation loop. `train_models` writes
 
-    OUT/manifest.json                 seeds, database fingerprint, selected features, sizes
+    OUT/manifest.json                 seeds, database fingerprint, library versions, selected features, sizes
     OUT/<hand>/select/<task>/         the task's network over its selected features (Fig. 8, experiments)
     OUT/<hand>/full/<task>/           the task's network over all Fig. 9 features (the skill: goal
                                       inference, p(o | t) and p(a | o, t) need variables that feature
@@ -42,6 +42,25 @@ HOLDOUT_FRACTION = 0.2
 MANIFEST = "manifest.json"
 DEMOS = "demos.json"
 MAX_DEMOS_PER_TASK = 80
+
+
+# The libraries whose numerics decide a trained model: recorded in the manifest, because a database regenerated
+# under another MuJoCo (or BLAS) differs trial by trial (contact simulation amplifies rounding), and so do the
+# networks and the demonstrations drawn from it.
+LIBRARIES = ("mujoco", "numpy", "scipy", "pyAgrum", "scikit-learn", "MiniSom")
+
+
+def library_versions() -> dict[str, str]:
+    """The installed versions of LIBRARIES."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for name in LIBRARIES:
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "absent"
+    return out
 
 
 def held_out(grasp_ids: Sequence[str], fraction: float = HOLDOUT_FRACTION, seed: int = 0) -> np.ndarray:
@@ -175,7 +194,7 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
     for h in hands:
         check_name("hand", h, HAND_NAMES)
     out_dir = Path(out_dir)
-    manifest: dict = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "hands": {}}
+    manifest: dict = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(), "hands": {}}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
     for hand in hands:
         table = load_table(db_dir, hand, stable_only=True, labelled_only=True)

@@ -30,6 +30,13 @@ def test_training_reproduces_from_the_recorded_seed(small_db, tmp_path):
             assert bif_a == bif_b
     manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert manifest["seed"] == 3
+    import mujoco
+    import pyagrum
+
+    # what the numerics came from, read from the modules themselves
+    assert manifest["libraries"]["mujoco"] == mujoco.__version__
+    assert manifest["libraries"]["pyAgrum"] == pyagrum.__version__
+    assert manifest["libraries"]["numpy"] == np.__version__
     models = HandModels.load(tmp_path / "a" / "sdh" / "select", "sdh")
     for task, net in models.networks.items():
         picked = manifest["hands"]["sdh"]["tasks"][task]["selected"]
