@@ -181,8 +181,8 @@ class TaskGraspSkill:
         self._check_models()
         self.arm = ArmKinematics(self.hand)
         # 400 hypotheses is about the planner's whole set for one object, and 40 simulated closes (~0.1 s each)
-        # reach grasps that the approach-only ranking puts far down (over 100 seeded episodes per hand, from 160
-        # and 12: task success SDH 60% -> 64%, Armar 48% -> 51%; 1 s more per episode)
+        # reach grasps that the approach-only ranking puts far down (from 160 and 12, task success rose for
+        # both hands over 100 seeded episodes each, for 1 s more per episode: see the README)
         self.n_hypotheses = n_hypotheses
         self.max_ik_attempts = max_ik_attempts
         self.n_simulated = n_simulated

@@ -44,8 +44,8 @@ DEMOS = "demos.json"
 MAX_DEMOS_PER_TASK = 80
 
 
-# The libraries whose numerics decide a trained model: recorded in the manifest, because a database regenerated
-# under another MuJoCo (or BLAS) differs trial by trial (contact simulation amplifies rounding), and so do the
+# The libraries whose numerics decide a trained model, recorded in the manifest: contact simulation amplifies
+# rounding, so a database regenerated under other versions can differ trial by trial, and with it the
 # networks and the demonstrations drawn from it.
 LIBRARIES = ("mujoco", "numpy", "scipy", "pyAgrum", "scikit-learn", "MiniSom")
 

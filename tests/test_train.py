@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 
+import mujoco
 import numpy as np
+import pyagrum
 import pytest
 
 from taskgrasp_skill.bn import TaskNetwork, Variable
@@ -30,9 +32,6 @@ def test_training_reproduces_from_the_recorded_seed(small_db, tmp_path):
             assert bif_a == bif_b
     manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert manifest["seed"] == 3
-    import mujoco
-    import pyagrum
-
     # what the numerics came from, read from the modules themselves
     assert manifest["libraries"]["mujoco"] == mujoco.__version__
     assert manifest["libraries"]["pyAgrum"] == pyagrum.__version__
