@@ -61,7 +61,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    from taskgrasp_skill.tutor import AFFORDING_CLASSES
+    from taskgrasp_skill.loop import EpisodeOutcome, summarize
 
     results = {}
     for robot in args.robots:
@@ -75,22 +75,20 @@ def main() -> None:
         ep_time = np.mean([r["seconds"]["total"] for r in rows])
         base = np.mean([r["baseline_step_seconds"] for r in rows])
         exe = np.mean([r["seconds"]["execute"] for r in rows])
-        summary = {
-            "episodes": n,
-            "goal_accuracy": np.mean([r["inferred_task"] == r["true_task"] for r in rows]),
-            "object_accuracy": np.mean([r["object_class"] in AFFORDING_CLASSES[r["true_task"]] for r in rows]),
-            "grasp_success": np.mean([r["held"] for r in rows]),
-            "task_success": np.mean([r["success"] for r in rows]),
-            "seconds_per_episode": ep_time,
+        fields = set(EpisodeOutcome.__dataclass_fields__)
+        summary = summarize([EpisodeOutcome(**{k: v for k, v in r.items() if k in fields}) for r in rows])
+        summary.update({
             "reset_s": np.mean([r["seconds"]["reset"] for r in rows]),
             "plan_s": np.mean([r["seconds"]["plan"] for r in rows]),
             "execute_s": exe,
             "baseline_step_s": base,
             "wall_s": wall,
-        }
+        })
         results[robot] = {"summary": summary, "episodes": rows}
         print(f"{robot}: {n} episodes, goal {summary['goal_accuracy']:.1%}, object {summary['object_accuracy']:.1%}, "
-              f"held {summary['grasp_success']:.1%}, task success {summary['task_success']:.1%}; "
+              f"held {summary['grasp_success']:.1%}, task success {summary['task_success']:.1%} (an affording "
+              f"grasp among the simulated in {summary['affording_available']:.1%}, success then "
+              f"{summary['success_when_available']:.1%}); "
               f"{ep_time:.2f} s/episode (reset {summary['reset_s']:.2f}, plan {summary['plan_s']:.2f}, "
               f"execute {exe:.2f}); executing vs bare env stepping of the same steps: {exe / max(base, 1e-9):.2f}x; "
               f"{wall:.0f} s wall on {args.workers} workers")

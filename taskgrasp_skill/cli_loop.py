@@ -59,7 +59,8 @@ def _imitate(args: argparse.Namespace) -> int:
         s = summarize(outcomes[r])
         print(f"{r}: {s['episodes']} episodes; goal inference {s['goal_accuracy']:.0%}, object "
               f"{s['object_accuracy']:.0%}, grasp held {s['grasp_success']:.0%}, task success "
-              f"{s['task_success']:.0%}, {s['seconds_per_episode']:.1f} s per episode")
+              f"{s['task_success']:.0%}, {s['seconds_per_episode']:.1f} s per episode; an affording grasp among "
+              f"the simulated in {s['affording_available']:.0%}, success then {s['success_when_available']:.0%}")
     if args.rrd:
         print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
     if args.json:

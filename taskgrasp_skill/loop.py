@@ -43,10 +43,22 @@ class EpisodeOutcome:
     success: bool
     reason: str = ""
     seconds: dict[str, float] = field(default_factory=dict)
+    # grasps simulated on the chosen object that held and afford the true task by the tutor (-1: none
+    # simulated): 0 means no choice of the networks could have succeeded
+    affording_simulated: int = -1
 
     def to_dict(self) -> dict:
         """Plain-data form."""
         return asdict(self)
+
+
+def _record(hand, candidate, grasp, contacts, object_T_palm, fingertips, features) -> GraspRecord:
+    """A grasp of the candidate as the tutor sees it (a database record): contacts and hand, object frame."""
+    rec = GraspRecord(hand.name, 0, candidate.instance.object_class, candidate.instance.seed,
+                      dict(candidate.instance.params), grasp.hypothesis.to_dict(), "stable", contacts=contacts,
+                      object_T_palm=object_T_palm, object_T_palm_trigger=grasp.object_T_palm, fingertips=fingertips)
+    rec.features = features
+    return rec
 
 
 def judge_grasp(env, candidate, plan) -> tuple[bool, str]:
@@ -56,21 +68,35 @@ def judge_grasp(env, candidate, plan) -> tuple[bool, str]:
     contacts = env.contacts_with(body, env.hand_geoms)
     if not contacts:
         return False, "no contact"
-    world_T_obj = env.body_pose(body)
-    obj_T_world = invert(world_T_obj)
+    obj_T_world = invert(env.body_pose(body))
     m, d = env.sim.model._model, env.sim.data._data
     tips = np.array([d.site_xpos[m.site(f"gripper0_right_{t.name}").id] for t in hand.fingertips])
     g = plan.grasp
-    rec = GraspRecord(hand.name, 0, candidate.instance.object_class, candidate.instance.seed,
-                      dict(candidate.instance.params), g.hypothesis.to_dict(), "stable", contacts=contacts,
-                      object_T_palm=obj_T_world @ env.robot_palm_pose(), object_T_palm_trigger=g.object_T_palm,
-                      fingertips=(obj_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
-    rec.features = compute_features(candidate.instance, hand, contacts, rec.object_T_palm, g.object_T_palm,
-                                    env.finger_q(), volume_samples(candidate.instance))
+    object_T_palm = obj_T_world @ env.robot_palm_pose()
+    features = compute_features(candidate.instance, hand, contacts, object_T_palm, g.object_T_palm,
+                                env.finger_q(), volume_samples(candidate.instance))
+    rec = _record(hand, candidate, g, contacts, object_T_palm,
+                  (obj_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3], features)
     tutor = Tutor(noise=None)
     task = env.demo.task
     ok = bool(tutor(rec)[task])
     return ok, "" if ok else f"the grasp does not afford {task} (tutor margin {tutor.margins(rec)[task]:.2f})"
+
+
+def affording_simulated(hand_name: str, candidate, plan, task: str) -> int:
+    """How many grasps the skill simulated on the chosen object held and afford `task` by the tutor (-1: none
+    simulated).
+
+    The judge's view of what the selection had to choose from, so a bench can tell the grasps that were
+    never there from the ones the networks passed over; the skill itself never sees the tutor.
+    """
+    hand, tutor = get_hand(hand_name), Tutor(noise=None)
+    simulated = [g for g in plan.grasps if g.simulated is not None]
+    if not simulated:
+        return -1
+    return sum(bool(tutor(_record(hand, candidate, g, g.simulated.contacts, g.simulated.object_T_palm,
+                                  g.simulated.fingertips, g.features))[task])
+               for g in simulated if g.stable)
 
 
 def run_episode(env, skill, episode: int = 0, recorder=None, noise: float = 0.0, constraints: bool = True,
@@ -154,6 +180,7 @@ def execute_plan(env, skill, episode: int = 0, recorder=None, noise: float = 0.0
         grasp_feasible=plan.grasp is not None, held=held, lifted=lifted, task_satisfied=satisfied,
         success=held and satisfied, reason=reason,
         seconds={"plan": t_plan - t_reset, "execute": t_end - t_plan, "total": t_end - t_reset},
+        affording_simulated=affording_simulated(env.robot_hand, cand, plan, env.demo.task),
     )
     if recorder is not None:
         recorder.log_text("outcome", _summary(out), level="INFO" if out.success else "WARN")
@@ -164,7 +191,9 @@ def _summary(o: EpisodeOutcome) -> str:
     return (f"true task {o.true_task}; inferred {o.inferred_task} (p={o.task_probability:.2f}); "
             f"object {o.chosen_object} (p={o.object_probability:.2f}); held={o.held} "
             f"(lifted {o.lifted * 100:.1f} cm); task satisfied={o.task_satisfied}; success={o.success}"
-            + (f"; {o.reason}" if o.reason else ""))
+            + (f"; {o.reason}" if o.reason else "")
+            + (f"; {o.affording_simulated} of the simulated grasps held and afford {o.true_task}"
+               if o.affording_simulated >= 0 else ""))
 
 
 def _log_ghost(recorder, env, plan, step: int) -> None:
@@ -188,13 +217,17 @@ def summarize(outcomes: list[EpisodeOutcome]) -> dict[str, float]:
     if not outcomes:
         return {}
     n = len(outcomes)
-
+    available = [o for o in outcomes if o.affording_simulated > 0]
     return {
         "episodes": n,
         "goal_accuracy": sum(o.inferred_task == o.true_task for o in outcomes) / n,
         "object_accuracy": sum(o.object_class in AFFORDING_CLASSES[o.true_task] for o in outcomes) / n,
         "grasp_success": sum(o.held for o in outcomes) / n,
         "task_success": sum(o.success for o in outcomes) / n,
+        # the two factors of task success: an affording grasp was among the simulated ones, and the
+        # networks' choice succeeded when one was
+        "affording_available": len(available) / n,
+        "success_when_available": sum(o.success for o in available) / len(available) if available else 0.0,
         "seconds_per_episode": float(np.mean([o.seconds["total"] for o in outcomes])),
     }
 

@@ -109,6 +109,15 @@ class ObjectChoice:
 
 
 @dataclass
+class SimulatedGrasp:
+    """The hand on the object model where a simulated close settled (object frame), before the lift test."""
+
+    contacts: list[Contact]
+    object_T_palm: np.ndarray
+    fingertips: np.ndarray  # (n_fingers, 3), the hand's fingertip order
+
+
+@dataclass
 class GraspChoice:
     """A ranked grasp hypothesis on the chosen object, with its feasibility on the robot."""
 
@@ -128,6 +137,7 @@ class GraspChoice:
     quality: float = 0.0  # fraction of six perturbation pushes the simulated grasp survives
     features: dict | None = None  # the simulated grasp's Fig. 9 features
     task_log_scores: dict | None = None  # log p(o, a, T_t = 1) per task when serving a goal distribution
+    simulated: SimulatedGrasp | None = None  # where the simulated close settled (what the features describe)
 
 
 @dataclass
@@ -513,8 +523,12 @@ class TaskGraspSkill:
             if not contacts:
                 g.reason = "closes on nothing in simulation"
                 return
-            object_T_palm = invert(sim.object_pose()) @ sim.palm_pose()
+            object_T_world = invert(sim.object_pose())
+            object_T_palm = object_T_world @ sim.palm_pose()
             feats = compute_features(obj, self.hand, contacts, object_T_palm, g.object_T_palm, sim.finger_q(), samples)
+            tips = sim.fingertips()
+            g.simulated = SimulatedGrasp(contacts, object_T_palm,
+                                         (object_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
             # on its riser the object is free: a close that shoves it (it started at the origin) would, on the
             # robot, push it off the support, as the arm is less stiff than the simulated hand's weld
             shoved = float(np.linalg.norm(sim.object_pose()[:3, 3])) > MAX_SHOVE

@@ -273,3 +273,62 @@ def test_the_chosen_grasp_is_the_most_robust_of_the_near_best_affordances(monkey
         expected = sorted(near, key=lambda g: (g.quality, g.full_log_score))[-1]
         assert best is expected
     env.close()
+
+
+def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
+    """`affording_simulated` counts the stable simulated grasps the tutor accepts for the true task: each grasp
+    closed again from scratch in the object's own grasp world, its record built from that physics."""
+    from taskgrasp_skill.envs.grasp_world import GraspWorld
+    from taskgrasp_skill.trials import GraspRecord, compute_features, volume_samples
+    from taskgrasp_skill.tutor import Tutor
+
+    skill = TaskGraspSkill("sdh", MODELS, seed=1)
+    tutor = Tutor(noise=None)
+    counts = []
+    for seed in (1000, 1031):  # a hammer for tool use, a mug for pouring
+        env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=load_demos(MODELS),
+                             seed=seed)
+        skill.seed(seed)
+        out = run_episode(env, skill, seed)
+        cand = skill.plan.object.candidate  # as planned: after the lift its supports lie elsewhere
+        assert cand.name == out.chosen_object
+        obj, samples = cand.instance, volume_samples(cand.instance)
+        world = GraspWorld(skill.hand, obj, supports=cand.supports)
+        expected = 0
+        for g in skill.plan.grasps:
+            if g.simulated is None or not g.stable:
+                continue
+            pre = skill.hand.preshape(g.hypothesis.preshape)
+            world.reset()
+            world.set_fingers(np.asarray(pre.open))
+            world.set_palm_pose(g.object_T_palm)
+            world.grasp(np.asarray(pre.closed), advance=g.advance)
+            object_T_world = np.linalg.inv(world.object_pose())
+            tips = world.fingertips()
+            contacts = world.hand_object_contacts()
+            rec = GraspRecord("sdh", 0, obj.object_class, obj.seed, dict(obj.params), g.hypothesis.to_dict(),
+                              "stable", contacts=contacts, object_T_palm=object_T_world @ world.palm_pose(),
+                              object_T_palm_trigger=g.object_T_palm,
+                              fingertips=(object_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
+            rec.features = compute_features(obj, skill.hand, contacts, rec.object_T_palm, g.object_T_palm,
+                                            world.finger_q(), samples)
+            expected += bool(tutor(rec)[out.true_task])
+        assert out.affording_simulated == expected
+        counts.append(expected)
+        env.close()
+    assert max(counts) > 0  # the check saw grasps the tutor accepts, not only zeros
+
+
+def test_the_summary_splits_task_success_into_availability_and_choice():
+    """Task success = (an affording grasp was simulated) x (success when one was), counted by hand here."""
+    from taskgrasp_skill.loop import EpisodeOutcome, summarize
+
+    def outcome(available: int, success: bool) -> EpisodeOutcome:
+        return EpisodeOutcome(0, "sdh", "pouring", "mug", "pouring", 0.9, {"pouring": 0.9}, "mug0", "mug", 0.9,
+                              0.5, True, success, 0.1, success, success, seconds={"total": 1.0},
+                              affording_simulated=available)
+
+    s = summarize([outcome(2, True), outcome(1, False), outcome(0, False), outcome(-1, False), outcome(0, True)])
+    assert s["affording_available"] == pytest.approx(2 / 5)
+    assert s["success_when_available"] == pytest.approx(1 / 2)
+    assert s["task_success"] == pytest.approx(2 / 5)
