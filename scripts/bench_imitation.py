@@ -1,9 +1,11 @@
 """Benchmark the imitation loop over seeded episodes per robot hand: accuracy, success and speed.
 
 Prints goal-inference top-1 accuracy (full observation), object accuracy, grasp success (held through
-the lift), task success (held and the true task satisfied by the tutor's rules), and the mean wall time
-per episode with its parts; as a baseline measured in the same run, the wall time of stepping the same
-env with a constant action for the same number of control steps (the physics and robosuite floor).
+the lift), task success (held and the true task satisfied by the tutor's rules), how often an affording
+grasp was among the simulated ones (`EpisodeOutcome.affording_simulated`), overall and per true task,
+and the mean wall time per episode with its parts; as a baseline measured in the same run, the wall
+time of stepping the same env with a constant action for the same number of control steps (the physics
+and robosuite floor).
 
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
 """
@@ -92,6 +94,10 @@ def main() -> None:
               f"{ep_time:.2f} s/episode (reset {summary['reset_s']:.2f}, plan {summary['plan_s']:.2f}, "
               f"execute {exe:.2f}); executing vs bare env stepping of the same steps: {exe / max(base, 1e-9):.2f}x; "
               f"{wall:.0f} s wall on {args.workers} workers")
+        for task in sorted({r["true_task"] for r in rows}):
+            of = [r for r in rows if r["true_task"] == task]
+            print(f"  {task}: {len(of)} episodes, an affording grasp simulated in "
+                  f"{sum(r['affording_simulated'] > 0 for r in of)}, successes {sum(r['success'] for r in of)}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1, default=float)
