@@ -3,7 +3,8 @@
 `run_episode` drives a `TaskGraspImitation` env with a `TaskGraspSkill` and returns an `EpisodeOutcome`:
 the true (hidden) task, the inferred task and its probability, the chosen object and grasp with their
 probabilities, whether the grasp held through the lift (physics) and whether it satisfies the true task
-by the tutor's rules (independent of the networks), and timings.
+by the tutor's rules (independent of the networks), timings, and how many of the grasps the skill simulated
+on the object held and afford the true task by those rules (whether success was possible at all).
 """
 
 from __future__ import annotations
@@ -213,7 +214,8 @@ def _log_ghost(recorder, env, plan, step: int) -> None:
 
 
 def summarize(outcomes: list[EpisodeOutcome]) -> dict[str, float]:
-    """Goal-inference accuracy, object accuracy, grasp success, task success, mean episode time."""
+    """Goal-inference accuracy, object accuracy, grasp success, task success and its two factors, mean episode
+    time."""
     if not outcomes:
         return {}
     n = len(outcomes)
