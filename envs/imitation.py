@@ -27,7 +27,7 @@ from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld
 from taskgrasp_skill.envs.objects import OBJECT_CLASSES, ObjectInstance, get_generator, make_object
 from taskgrasp_skill.envs.objects.robosuite_object import TaskGraspObject
 from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
-from taskgrasp_skill.envs.transforms import invert, matrix_to_pose, pose_to_matrix
+from taskgrasp_skill.envs.transforms import invert, matrix_to_pose, pose_to_matrix, transform_points
 from taskgrasp_skill.exceptions import InvalidInputError, check_name
 from taskgrasp_skill.features import TASKS
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
@@ -411,7 +411,7 @@ class TaskGraspImitation(ManipulationEnv):
             "object_T_palm": obj_T_world @ self.human_palm_pose(),
             "object_T_palm_trigger": invert(world_T_obj0) @ world_T_trigger,
             "fcon": fcon,
-            "fingertips": (obj_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3],
+            "fingertips": transform_points(obj_T_world, tips),
         }
 
     # ---- state queries used by the skill -------------------------------------------------------

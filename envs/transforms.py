@@ -45,6 +45,12 @@ def invert(T: np.ndarray) -> np.ndarray:
     return Ti
 
 
+def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (N, 3) mapped by a 4x4 transform."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
 def look_frame(approach: np.ndarray, x_hint: np.ndarray) -> np.ndarray:
     """3x3 rotation whose +z is `approach` and whose +x is `x_hint` made orthogonal to it."""
     z = np.asarray(approach, float)

@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from taskgrasp_skill.envs.transforms import invert
+from taskgrasp_skill.envs.transforms import invert, transform_points
 from taskgrasp_skill.hands import get_hand
 from taskgrasp_skill.trials import GraspRecord, compute_features, volume_samples
 from taskgrasp_skill.tutor import AFFORDING_CLASSES, Tutor
@@ -77,7 +77,7 @@ def judge_grasp(env, candidate, plan) -> tuple[bool, str]:
     features = compute_features(candidate.instance, hand, contacts, object_T_palm, g.object_T_palm,
                                 env.finger_q(), volume_samples(candidate.instance))
     rec = _record(hand, candidate, g, contacts, object_T_palm,
-                  (obj_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3], features)
+                  transform_points(obj_T_world, tips), features)
     tutor = Tutor(noise=None)
     task = env.demo.task
     ok = bool(tutor(rec)[task])

@@ -28,7 +28,7 @@ import numpy as np
 
 from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld
 from taskgrasp_skill.envs.objects import ObjectInstance
-from taskgrasp_skill.envs.transforms import invert
+from taskgrasp_skill.envs.transforms import invert, transform_points
 from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, SimulationError, UnknownNameError, check_name
 from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, features_for
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
@@ -526,9 +526,7 @@ class TaskGraspSkill:
             object_T_world = invert(sim.object_pose())
             object_T_palm = object_T_world @ sim.palm_pose()
             feats = compute_features(obj, self.hand, contacts, object_T_palm, g.object_T_palm, sim.finger_q(), samples)
-            tips = sim.fingertips()
-            g.simulated = SimulatedGrasp(contacts, object_T_palm,
-                                         (object_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
+            g.simulated = SimulatedGrasp(contacts, object_T_palm, transform_points(object_T_world, sim.fingertips()))
             # on its riser the object is free: a close that shoves it (it started at the origin) would, on the
             # robot, push it off the support, as the arm is less stiff than the simulated hand's weld
             shoved = float(np.linalg.norm(sim.object_pose()[:3, 3])) > MAX_SHOVE

@@ -18,7 +18,7 @@ import numpy as np
 from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld, HoldTest
 from taskgrasp_skill.envs.objects import ObjectInstance, make_object
 from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
-from taskgrasp_skill.envs.transforms import invert, matrix_to_quat_wxyz
+from taskgrasp_skill.envs.transforms import invert, matrix_to_quat_wxyz, transform_points
 from taskgrasp_skill.exceptions import SimulationError, check_name
 from taskgrasp_skill.features import FVOL_RADIUS, canonical_quaternion
 from taskgrasp_skill.hands import HAND_NAMES, HandSpec, get_hand
@@ -236,7 +236,7 @@ class TrialRunner:
         object_T_world = invert(w.object_pose())
         rec.object_T_palm = object_T_world @ w.palm_pose()
         rec.contacts = contacts
-        rec.fingertips = (object_T_world @ np.c_[w.fingertips(), np.ones(len(self.hand.fingertips))].T).T[:, :3]
+        rec.fingertips = transform_points(object_T_world, w.fingertips())
         if not contacts:
             rec.status, rec.reason = "unstable", "the fingers closed without touching the object"
             return
