@@ -461,15 +461,26 @@ class TaskGraspImitation(ManipulationEnv):
         return out
 
     def robot_collides(self, exclude_body: int | None = None) -> bool:
-        """Whether the robot (arm or hand) touches anything but itself (and `exclude_body`) right now."""
+        """Whether the robot touches anything but `exclude_body` right now: the table, an object, or its own arm.
+
+        Arm links touching each other count: with joint 6 near zero and joint 7 turned far, link 7 folds onto
+        link 5, and in execution that contact holds the wrist 10-15 degrees short of its target, so the
+        hand closes somewhere the simulated check never saw. (Hand-internal contacts do not count: closing
+        fingers touch each other.)
+        """
         m, d = self.sim.model._model, self.sim.data._data
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
         robot = set(int(g) for g in self.robot_geoms)
+        arm = robot.difference(int(g) for g in self.hand_geoms)
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if (g1 in robot) == (g2 in robot) or c.dist > 0:
+            if c.dist > 0:
+                continue
+            if g1 in arm and g2 in arm:
+                return True
+            if (g1 in robot) == (g2 in robot):
                 continue
             other = g2 if g1 in robot else g1
             if exclude_body is not None and m.geom_bodyid[other] == exclude_body:
@@ -514,7 +525,7 @@ class TaskGraspImitation(ManipulationEnv):
         return self.sim.data._data.qpos[self.robot_finger_qadr].copy()
 
     def configuration_collides(self, q_arm: np.ndarray, q_fingers: np.ndarray, ignore_body: int = -1) -> bool:
-        """Whether the robot at (q_arm, q_fingers) would touch the table or any object (but `ignore_body`)."""
+        """Whether the robot at (q_arm, q_fingers) would touch the table, any object (but `ignore_body`) or its own arm."""
         m, d = self.sim.model._model, self.sim.data._data
         saved = d.qpos.copy()
         hand = get_hand(self.robot_hand)
