@@ -264,6 +264,8 @@ class TaskGraspImitation(ManipulationEnv):
                                      if m.body(m.geom_bodyid[g]).name.startswith(("robot0_", "gripper0_"))
                                      and (m.geom_contype[g] or m.geom_conaffinity[g])])
         self.hand_geoms = np.array([g for g in self.robot_geoms if m.body(m.geom_bodyid[g]).name.startswith("gripper0_")])
+        self._robot_set = frozenset(int(g) for g in self.robot_geoms)  # collision queries test membership often
+        self._arm_set = self._robot_set.difference(int(g) for g in self.hand_geoms)
         self.palm_site = m.site("gripper0_right_grip_site").id
         # semantic part of every object geom: robosuite prefixes our "<part>_<i>" geom names with the object's
         self.geom_part = {}
@@ -471,8 +473,7 @@ class TaskGraspImitation(ManipulationEnv):
         m, d = self.sim.model._model, self.sim.data._data
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        robot = set(int(g) for g in self.robot_geoms)
-        arm = robot.difference(int(g) for g in self.hand_geoms)
+        robot, arm = self._robot_set, self._arm_set
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)

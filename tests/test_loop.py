@@ -109,13 +109,12 @@ def test_demonstration_is_performed_in_physics():
 def test_an_arm_posture_that_folds_onto_itself_is_refused_as_the_physics_refuses_it():
     """Wrist turned far with joint 6 near zero: link 7 meets link 5, and the joint controller cannot get there."""
     from taskgrasp_skill.envs.imitation import HOME_QPOS
-    from taskgrasp_skill.hands import get_hand
 
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="armar", demos=load_demos(MODELS), seed=3)
     env.reset()
-    hand = get_hand("armar")
-    q_open = np.asarray(hand.preshapes[0].open)
-    fingers = np.clip(2.0 * (q_open - hand.lower) / (hand.upper - hand.lower) - 1.0, -1.0, 1.0)
+    skill = TaskGraspSkill("armar", MODELS)
+    q_open = np.asarray(skill.hand.preshapes[0].open)
+    fingers = skill.finger_command(q_open)
     folded, free = np.array(HOME_QPOS), np.array(HOME_QPOS)
     folded[5], folded[6] = 0.0, 2.8
     free[6] = 2.8  # the same wrist turn with joint 6 at home: clear of link 5
