@@ -2,7 +2,8 @@
 
 Prints goal-inference top-1 accuracy (full observation), object accuracy, grasp success (held through
 the lift), task success (held and the true task satisfied by the tutor's rules), how often an affording
-grasp was among the simulated ones (`EpisodeOutcome.affording_simulated`), overall and per true task,
+grasp was among the simulated ones (`EpisodeOutcome.affording_simulated`) and how often the skill then
+chose one (`EpisodeOutcome.chosen_affording`: it held and affords the task as simulated), overall and per true task,
 and the mean wall time per episode with its parts; as a baseline measured in the same run, the wall
 time of stepping the same env with a constant action for the same number of control steps (the physics
 and robosuite floor).
@@ -90,14 +91,16 @@ def main() -> None:
         print(f"{robot}: {n} episodes, goal {summary['goal_accuracy']:.1%}, object {summary['object_accuracy']:.1%}, "
               f"held {summary['grasp_success']:.1%}, task success {summary['task_success']:.1%} (an affording "
               f"grasp among the simulated in {summary['affording_available']:.1%}, success then "
-              f"{summary['success_when_available']:.1%}); "
+              f"{summary['success_when_available']:.1%}; one chosen then {summary['chosen_when_available']:.1%}, "
+              f"success then {summary['success_when_chosen']:.1%}); "
               f"{ep_time:.2f} s/episode (reset {summary['reset_s']:.2f}, plan {summary['plan_s']:.2f}, "
               f"execute {exe:.2f}); executing vs bare env stepping of the same steps: {exe / max(base, 1e-9):.2f}x; "
               f"{wall:.0f} s wall on {args.workers} workers")
         for task in sorted({r["true_task"] for r in rows}):
             of = [r for r in rows if r["true_task"] == task]
-            print(f"  {task}: {len(of)} episodes, an affording grasp simulated in "
-                  f"{sum(r['affording_simulated'] > 0 for r in of)}, successes {sum(r['success'] for r in of)}")
+            avail = [r for r in of if r["affording_simulated"] > 0]
+            print(f"  {task}: {len(of)} episodes, an affording grasp simulated in {len(avail)}, chosen in "
+                  f"{sum(bool(r['chosen_affording']) for r in avail)}, successes {sum(r['success'] for r in of)}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1, default=float)

@@ -60,7 +60,8 @@ def _imitate(args: argparse.Namespace) -> int:
         print(f"{r}: {s['episodes']} episodes; goal inference {s['goal_accuracy']:.0%}, object "
               f"{s['object_accuracy']:.0%}, grasp held {s['grasp_success']:.0%}, task success "
               f"{s['task_success']:.0%}, {s['seconds_per_episode']:.1f} s per episode; an affording grasp among "
-              f"the simulated in {s['affording_available']:.0%}, success then {s['success_when_available']:.0%}")
+              f"the simulated in {s['affording_available']:.0%}, one chosen then {s['chosen_when_available']:.0%}, "
+              f"success then {s['success_when_chosen']:.0%}")
     if args.rrd:
         print(f"recording written to {args.rrd} (open it with: rerun {args.rrd})")
     if args.json:

@@ -3,8 +3,10 @@
 `run_episode` drives a `TaskGraspImitation` env with a `TaskGraspSkill` and returns an `EpisodeOutcome`:
 the true (hidden) task, the inferred task and its probability, the chosen object and grasp with their
 probabilities, whether the grasp held through the lift (physics) and whether it satisfies the true task
-by the tutor's rules (independent of the networks), timings, and how many of the grasps the skill simulated
-on the object held and afford the true task by those rules (whether success was possible at all).
+by the tutor's rules (independent of the networks), timings, how many of the grasps the skill simulated
+on the object held and afford the true task by those rules (whether success was possible at all), and
+whether the grasp it executed did so as simulated (whether the choice was right, so that a failure after
+it is the execution's).
 """
 
 from __future__ import annotations
@@ -47,6 +49,9 @@ class EpisodeOutcome:
     # grasps simulated on the chosen object that held and afford the true task by the tutor (-1: none
     # simulated): 0 means no choice of the networks could have succeeded
     affording_simulated: int = -1
+    # whether the executed grasp, as the skill simulated it, held and affords the true task by the tutor
+    # (None: no grasp executed); True with success False means the execution departed from the simulation
+    chosen_affording: bool | None = None
 
     def to_dict(self) -> dict:
         """Plain-data form."""
@@ -95,9 +100,24 @@ def affording_simulated(hand_name: str, candidate, plan, task: str) -> int:
     simulated = [g for g in plan.grasps if g.simulated is not None]
     if not simulated:
         return -1
-    return sum(bool(tutor(_record(hand, candidate, g, g.simulated.contacts, g.simulated.object_T_palm,
-                                  g.simulated.fingertips, g.features))[task])
-               for g in simulated if g.stable)
+    return sum(_affords_as_simulated(hand, tutor, candidate, g, task) for g in simulated)
+
+
+def chosen_affording(hand_name: str, candidate, plan, task: str) -> bool | None:
+    """Whether the grasp the skill chose held and affords `task` by the tutor as it was simulated (None: none
+    chosen); the judge's view of the choice itself, apart from how the robot then executed it."""
+    if plan.grasp is None:
+        return None
+    return _affords_as_simulated(get_hand(hand_name), Tutor(noise=None), candidate, plan.grasp, task)
+
+
+def _affords_as_simulated(hand, tutor: Tutor, candidate, g, task: str) -> bool:
+    """The tutor's verdict on a grasp as the skill's check simulated it: False unless it was simulated and held."""
+    if g.simulated is None or not g.stable:
+        return False
+    rec = _record(hand, candidate, g, g.simulated.contacts, g.simulated.object_T_palm, g.simulated.fingertips,
+                  g.features)
+    return bool(tutor(rec)[task])
 
 
 def run_episode(env, skill, episode: int = 0, recorder=None, noise: float = 0.0, constraints: bool = True,
@@ -182,6 +202,7 @@ def execute_plan(env, skill, episode: int = 0, recorder=None, noise: float = 0.0
         success=held and satisfied, reason=reason,
         seconds={"plan": t_plan - t_reset, "execute": t_end - t_plan, "total": t_end - t_reset},
         affording_simulated=affording_simulated(env.robot_hand, cand, plan, env.demo.task),
+        chosen_affording=chosen_affording(env.robot_hand, cand, plan, env.demo.task),
     )
     if recorder is not None:
         recorder.log_text("outcome", _summary(out), level="INFO" if out.success else "WARN")
@@ -194,7 +215,9 @@ def _summary(o: EpisodeOutcome) -> str:
             f"(lifted {o.lifted * 100:.1f} cm); task satisfied={o.task_satisfied}; success={o.success}"
             + (f"; {o.reason}" if o.reason else "")
             + (f"; {o.affording_simulated} of the simulated grasps held and afford {o.true_task}"
-               if o.affording_simulated >= 0 else ""))
+               if o.affording_simulated >= 0 else "")
+            + (f", the chosen one {'among them' if o.chosen_affording else 'not'}" if o.chosen_affording is not None
+               and o.affording_simulated >= 0 else ""))
 
 
 def _log_ghost(recorder, env, plan, step: int) -> None:
@@ -214,22 +237,25 @@ def _log_ghost(recorder, env, plan, step: int) -> None:
 
 
 def summarize(outcomes: list[EpisodeOutcome]) -> dict[str, float]:
-    """Goal-inference accuracy, object accuracy, grasp success, task success and its two factors, mean episode
-    time."""
+    """Goal-inference accuracy, object accuracy, grasp success, task success and its three factors, mean
+    episode time."""
     if not outcomes:
         return {}
     n = len(outcomes)
     available = [o for o in outcomes if o.affording_simulated > 0]
+    chosen = [o for o in available if o.chosen_affording]
     return {
         "episodes": n,
         "goal_accuracy": sum(o.inferred_task == o.true_task for o in outcomes) / n,
         "object_accuracy": sum(o.object_class in AFFORDING_CLASSES[o.true_task] for o in outcomes) / n,
         "grasp_success": sum(o.held for o in outcomes) / n,
         "task_success": sum(o.success for o in outcomes) / n,
-        # the two factors of task success: an affording grasp was among the simulated ones, and the
-        # networks' choice succeeded when one was
+        # the factors of task success: an affording grasp was among the simulated ones; the networks chose
+        # one when there was; the robot's execution kept it so
         "affording_available": len(available) / n,
         "success_when_available": sum(o.success for o in available) / len(available) if available else 0.0,
+        "chosen_when_available": len(chosen) / len(available) if available else 0.0,
+        "success_when_chosen": sum(o.success for o in chosen) / len(chosen) if chosen else 0.0,
         "seconds_per_episode": float(np.mean([o.seconds["total"] for o in outcomes])),
     }
 

@@ -301,15 +301,16 @@ def test_the_chosen_grasp_is_the_most_robust_of_the_near_best_affordances(monkey
 
 
 def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
-    """`affording_simulated` counts the stable simulated grasps the tutor accepts for the true task: each grasp
-    closed again from scratch in the object's own grasp world, its record built from that physics."""
+    """`affording_simulated` counts the stable simulated grasps the tutor accepts for the true task, and
+    `chosen_affording` is its verdict on the executed one: each grasp closed again from scratch in the
+    object's own grasp world, its record built from that physics."""
     from taskgrasp_skill.envs.grasp_world import GraspWorld
     from taskgrasp_skill.trials import GraspRecord, compute_features, volume_samples
     from taskgrasp_skill.tutor import Tutor
 
     skill = TaskGraspSkill("sdh", MODELS, seed=1)
     tutor = Tutor(noise=None)
-    counts = []
+    counts, chosen = [], []
     for seed in (1000, 1031):  # a hammer for tool use, a mug for pouring
         env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=load_demos(MODELS),
                              seed=seed)
@@ -319,7 +320,7 @@ def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
         assert cand.name == out.chosen_object
         obj, samples = cand.instance, volume_samples(cand.instance)
         world = GraspWorld(skill.hand, obj, supports=cand.supports)
-        expected = 0
+        expected, verdicts = 0, {}
         for g in skill.plan.grasps:
             if g.simulated is None or not g.stable:
                 continue
@@ -337,23 +338,32 @@ def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
                               fingertips=(object_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
             rec.features = compute_features(obj, skill.hand, contacts, rec.object_T_palm, g.object_T_palm,
                                             world.finger_q(), samples)
-            expected += bool(tutor(rec)[out.true_task])
+            verdicts[id(g)] = bool(tutor(rec)[out.true_task])
+            expected += verdicts[id(g)]
         assert out.affording_simulated == expected
+        # the chosen grasp is one of the simulated ones; one that did not hold would count as not affording
+        assert out.chosen_affording == verdicts.get(id(skill.plan.grasp), False)
         counts.append(expected)
+        chosen.append(out.chosen_affording)
         env.close()
     assert max(counts) > 0  # the check saw grasps the tutor accepts, not only zeros
+    assert any(chosen)  # and a chosen one among them
 
 
-def test_the_summary_splits_task_success_into_availability_and_choice():
-    """Task success = (an affording grasp was simulated) x (success when one was), counted by hand here."""
+def test_the_summary_splits_task_success_into_availability_choice_and_execution():
+    """Task success = (an affording grasp was simulated) x (one was chosen) x (success then), plus the
+    successes no simulated grasp foresaw; counted by hand here."""
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
 
-    def outcome(available: int, success: bool) -> EpisodeOutcome:
+    def outcome(available: int, success: bool, chosen: bool | None = False) -> EpisodeOutcome:
         return EpisodeOutcome(0, "sdh", "pouring", "mug", "pouring", 0.9, {"pouring": 0.9}, "mug0", "mug", 0.9,
                               0.5, True, success, 0.1, success, success, seconds={"total": 1.0},
-                              affording_simulated=available)
+                              affording_simulated=available, chosen_affording=chosen)
 
-    s = summarize([outcome(2, True), outcome(1, False), outcome(0, False), outcome(-1, False), outcome(0, True)])
-    assert s["affording_available"] == pytest.approx(2 / 5)
-    assert s["success_when_available"] == pytest.approx(1 / 2)
-    assert s["task_success"] == pytest.approx(2 / 5)
+    s = summarize([outcome(2, True, True), outcome(3, False, True), outcome(1, False), outcome(0, False),
+                   outcome(-1, False, None), outcome(0, True)])
+    assert s["affording_available"] == pytest.approx(3 / 6)
+    assert s["success_when_available"] == pytest.approx(1 / 3)
+    assert s["chosen_when_available"] == pytest.approx(2 / 3)  # of the three with an affording grasp
+    assert s["success_when_chosen"] == pytest.approx(1 / 2)  # the second was executed off its simulation
+    assert s["task_success"] == pytest.approx(2 / 6)
