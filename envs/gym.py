@@ -8,6 +8,7 @@ independent finger joint. The hidden task is not observed; `info["task"]` reveal
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import gymnasium as gym
@@ -45,13 +46,19 @@ class ImitationGymEnv(gym.Env):
 
     def __init__(self, robot_hand: str = "sdh", objects: tuple[str, ...] = ("hammer", "sedan", "mug"),
                  models_dir: str | Path | None = None, task: str | None = None, horizon: int = 200,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, slots: Sequence[tuple[float, float]] | None = None,
+                 riser_height: float | None = None):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         if render_mode is not None:
             check_name("render mode", render_mode, self.metadata["render_modes"])
         from taskgrasp_skill.train import default_models_dir, load_demos
 
         self.robot_hand, self.objects, self.task = robot_hand, tuple(objects), task
+        from taskgrasp_skill.envs.imitation import RISER_HEIGHT, SLOTS, check_riser_height, check_slots
+
+        # checked here, so a bad layout fails at construction rather than at the first reset
+        self.slots = check_slots(SLOTS if slots is None else slots, len(self.objects))
+        self.riser_height = check_riser_height(RISER_HEIGHT if riser_height is None else riser_height)
         self.models_dir = Path(models_dir) if models_dir is not None else default_models_dir()
         self.demos = load_demos(self.models_dir)
         self.horizon, self.render_mode = horizon, render_mode
@@ -100,7 +107,8 @@ class ImitationGymEnv(gym.Env):
         if self._env is not None:
             self._env.close()
         self._env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=self.robot_hand,
-                                   objects=self.objects, demos=self.demos, task=self.task, seed=env_seed)
+                                   objects=self.objects, demos=self.demos, task=self.task, seed=env_seed,
+                                   slots=self.slots, riser_height=self.riser_height)
         self._env.reset()
         from taskgrasp_skill.trials import compute_features, volume_samples
 

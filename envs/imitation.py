@@ -7,6 +7,10 @@ for a hidden task, on the demonstration object; the robot then acts. `robosuite.
 robots="Panda", robot_hand="sdh")` builds it once this module is imported (importing `taskgrasp_skill`
 is enough).
 
+The layout is configurable: `slots` places the objects ((x, y) from the table's centre, x forward,
+y to the robot's left; default `SLOTS`), `riser_height` sets the height of the stands they rest on
+(default `RISER_HEIGHT`).
+
 Arm actions are absolute joint targets (robosuite's JOINT_POSITION controller, absolute input), finger
 actions one value in [-1, 1] per independent finger joint; `arm_action(q, fingers)` assembles one.
 """
@@ -14,6 +18,7 @@ actions one value in [-1, 1] per independent finger joint; `arm_action(q, finger
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -119,6 +124,38 @@ def riser_supports(inst: ObjectInstance) -> list[tuple[np.ndarray, np.ndarray, f
             out.append((np.array([end + 0.015, c[1]]), np.array([0.012, RISER_SCALE * h[1]]), c[2] - h[2]))
     return [(xy, half, top) for xy, half, top in out if top - bottom < 0.03]  # only parts near the bottom
 
+def check_slots(slots: Sequence[tuple[float, float]], n_objects: int) -> tuple[tuple[float, float], ...]:
+    """The candidates' (x, y) places on the table, one per object, checked: on the table and 15 cm apart."""
+    try:
+        xy = np.asarray(slots, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"slots must be (x, y) pairs; got {slots!r}") from exc
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise InvalidInputError(f"slots must be (x, y) pairs; got shape {xy.shape}")
+    if not 1 <= n_objects <= len(xy):
+        raise InvalidInputError(f"between 1 and {len(xy)} candidate objects (one per slot); got {n_objects}")
+    xy = xy[:n_objects]
+    half = 0.5 * np.asarray(TABLE_SIZE[:2]) - 0.08
+    if not np.all(np.isfinite(xy)) or np.any(np.abs(xy) > half):
+        raise InvalidInputError(f"slots must lie on the table, |x| <= {half[0]:.2f} and |y| <= {half[1]:.2f} m; "
+                                f"got {xy.tolist()}")
+    gaps = [np.linalg.norm(a - b) for i, a in enumerate(xy) for b in xy[i + 1:]]
+    if gaps and min(gaps) < 0.15:
+        raise InvalidInputError(f"slots must be at least 0.15 m apart; got {xy.tolist()}")
+    return tuple((float(x), float(y)) for x, y in xy)
+
+
+def check_riser_height(height: float) -> float:
+    """The stands' height, checked: 2-40 cm (the Panda reaches nothing higher; a hand needs room below)."""
+    try:
+        h = float(height)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"riser_height must be a number of metres; got {height!r}") from exc
+    if not (np.isfinite(h) and 0.02 <= h <= 0.4):
+        raise InvalidInputError(f"riser_height must be between 0.02 and 0.4 m; got {height!r}")
+    return h
+
+
 class TaskGraspImitation(ManipulationEnv):
     """Table, candidate objects, Panda + robot hand, and a human hand that demonstrates a hidden task."""
 
@@ -131,6 +168,8 @@ class TaskGraspImitation(ManipulationEnv):
         task: str | None = None,
         seed: int | None = None,
         physics: PhysicsSettings = DEFAULT_PHYSICS,
+        slots: Sequence[tuple[float, float]] | None = None,
+        riser_height: float = RISER_HEIGHT,
         control_freq: int = 20,
         horizon: int = 400,
         has_renderer: bool = False,
@@ -141,8 +180,8 @@ class TaskGraspImitation(ManipulationEnv):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         for c in objects:
             check_name("object class", c, OBJECT_CLASSES)
-        if not 1 <= len(objects) <= len(SLOTS):
-            raise InvalidInputError(f"between 1 and {len(SLOTS)} candidate objects; got {len(objects)}")
+        self.slots = check_slots(SLOTS if slots is None else slots, len(objects))
+        self.riser_height = check_riser_height(riser_height)
         if task is not None:
             check_name("task", task, TASKS)
         self.robot_hand = robot_hand
@@ -202,10 +241,10 @@ class TaskGraspImitation(ManipulationEnv):
             ET.SubElement(world, "geom", name="demo_stand", type="cylinder", pos=f"{cx} {cy} {(TABLE_TOP + low) / 2}",
                           size=f"0.008 {(low - TABLE_TOP) / 2}", rgba="0.5 0.5 0.55 1", contype="0", conaffinity="0")
             ET.SubElement(world, "body", name="demo_anchor", mocap="true", pos=f"{cx} {cy} {z}")
-        for i, (inst, (x, y), yaw) in enumerate(zip(self.instances, SLOTS, self.yaws)):
+        for i, (inst, (x, y), yaw) in enumerate(zip(self.instances, self.slots, self.yaws)):
             c, sn = np.cos(yaw), np.sin(yaw)
             for k, (xy, half, top) in enumerate(riser_supports(inst)):
-                height = RISER_HEIGHT + top + 0.5 * inst.size[2]
+                height = self.riser_height + top + 0.5 * inst.size[2]
                 cx, cy = x + c * xy[0] - sn * xy[1], y + sn * xy[0] + c * xy[1]
                 ET.SubElement(world, "geom", name=f"riser{i}_{k}", type="box",
                               pos=f"{cx} {cy} {TABLE_TOP + 0.5 * height}", quat=f"{np.cos(yaw / 2)} 0 0 {np.sin(yaw / 2)}",
@@ -293,10 +332,10 @@ class TaskGraspImitation(ManipulationEnv):
     def _reset_internal(self):
         super()._reset_internal()
         d = self.sim.data._data
-        for obj, (x, y), yaw in zip(self.objects, SLOTS, self.yaws):
+        for obj, (x, y), yaw in zip(self.objects, self.slots, self.yaws):
             inst = obj.instance
             quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-            pos = (x, y, TABLE_TOP + RISER_HEIGHT + 0.5 * inst.size[2] + 0.001)
+            pos = (x, y, TABLE_TOP + self.riser_height + 0.5 * inst.size[2] + 0.001)
             self.sim.data.set_joint_qpos(obj.joints[0], np.r_[pos, quat])
         if self.demo:
             inst = self.demo_instance
@@ -547,6 +586,6 @@ class TaskGraspImitation(ManipulationEnv):
     def _check_success(self):
         d = self.sim.data._data
         for b in self.object_body_ids:
-            if d.xpos[b][2] > TABLE_TOP + RISER_HEIGHT + 0.05 + 0.5 * 0.03 and self.contacts_with(b, self.hand_geoms):
+            if d.xpos[b][2] > TABLE_TOP + self.riser_height + 0.05 + 0.5 * 0.03 and self.contacts_with(b, self.hand_geoms):
                 return True
         return False

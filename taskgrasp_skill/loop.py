@@ -96,11 +96,15 @@ def affording_simulated(hand_name: str, candidate, plan, task: str) -> int:
     The judge's view of what the selection had to choose from, so a bench can tell the grasps that were
     never there from the ones the networks passed over; the skill itself never sees the tutor.
     """
-    hand, tutor = get_hand(hand_name), Tutor(noise=None)
-    simulated = [g for g in plan.grasps if g.simulated is not None]
-    if not simulated:
+    if not any(g.simulated is not None for g in plan.grasps):
         return -1
-    return sum(_affords_as_simulated(hand, tutor, candidate, g, task) for g in simulated)
+    return len(affording_grasps(hand_name, candidate, plan.grasps, task))
+
+
+def affording_grasps(hand_name: str, candidate, grasps, task: str) -> list:
+    """The grasps among `grasps` that were simulated, held, and afford `task` by the tutor as simulated."""
+    hand, tutor = get_hand(hand_name), Tutor(noise=None)
+    return [g for g in grasps if _affords_as_simulated(hand, tutor, candidate, g, task)]
 
 
 def chosen_affording(hand_name: str, candidate, plan, task: str) -> bool | None:

@@ -94,6 +94,41 @@ def test_bad_input_is_refused(tmp_path):
         TaskGraspSkill("sdh", fake)
 
 
+def test_the_layout_is_configurable_and_objects_rest_where_it_says():
+    """Custom slots and stand height: each object settles on its stand at its slot (physics, after reset)."""
+    from taskgrasp_skill.envs.imitation import TABLE_TOP
+
+    slots, height = ((0.05, -0.2), (-0.15, 0.2)), 0.08
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", objects=("mug", "hammer"),
+                         slots=slots, riser_height=height, seed=5)
+    m, d = env.sim.model._model, env.sim.data._data
+    for i, (c, (x, y)) in enumerate(zip(env.candidates(), slots)):
+        pos = c.world_T_object[:3, 3]
+        np.testing.assert_allclose(pos[:2], (x, y), atol=0.005)  # it stayed where it was put
+        assert abs(pos[2] - (TABLE_TOP + height + 0.5 * c.instance.size[2])) < 0.005  # resting on the stand
+        tops = [d.geom_xpos[g][2] + m.geom_size[g][2] for g in range(m.ngeom) if m.geom(g).name.startswith(f"riser{i}_")]
+        assert tops and min(tops) >= TABLE_TOP + height - 1e-6  # the stands rise at least riser_height
+    env.close()
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"slots": ((0.0, 0.0), (0.0, 0.1), (0.0, 0.3))}, "apart"),
+    ({"slots": ((0.0, 0.0), (0.9, 0.0), (0.0, 0.3))}, "on the table"),
+    ({"slots": ((0.0, 0.0), (0.0, 0.3))}, "one per slot"),
+    ({"slots": ((0.0, float("nan")), (0.0, 0.3), (0.0, -0.3))}, "on the table"),
+    ({"slots": (0.0, 0.3, 0.0)}, "pairs"),
+    ({"riser_height": 0.0}, "riser_height"),
+    ({"riser_height": float("nan")}, "riser_height"),
+])
+def test_a_bad_layout_is_refused(kwargs, match):
+    from taskgrasp_skill.envs.gym import ImitationGymEnv
+
+    with pytest.raises(InvalidInputError, match=match):
+        robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", **kwargs)
+    with pytest.raises(InvalidInputError, match=match):  # the gym env refuses it when made, not at reset
+        ImitationGymEnv(models_dir=MODELS, **kwargs)
+
+
 def test_demonstration_is_performed_in_physics():
     demos = load_demos(MODELS)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=7)
