@@ -1,8 +1,9 @@
 """GraspWorld: a raw-MuJoCo scene of one floating hand and one free object, for planning and testing grasps.
 
 The object's frame coincides with the world frame when the object is at rest at its start pose, so
-object-frame quantities need no conversion until the object moves. The hand's base is a free body
-welded to a mocap body: moving the mocap drives the hand with a stiff but compliant weld.
+object-frame quantities need no conversion until the object moves; an object resting turned (`rest`,
+an upside-down mug) starts at the origin turned so, and `world_T_object` converts. The hand's base is a
+free body welded to a mocap body: moving the mocap drives the hand with a stiff but compliant weld.
 """
 
 from __future__ import annotations
@@ -17,14 +18,21 @@ import numpy as np
 from taskgrasp_skill.envs.objects.base import ObjectInstance
 from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
 from taskgrasp_skill.envs.render import add_studio
-from taskgrasp_skill.envs.transforms import pose_to_matrix, matrix_to_pose, invert
-from taskgrasp_skill.exceptions import SimulationError
+from taskgrasp_skill.envs.transforms import invert, matrix_to_pose, matrix_to_quat_wxyz, pose_to_matrix
+from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, SimulationError
 from taskgrasp_skill.hands import HandSpec, get_hand
 from taskgrasp_skill.hands.mjcf import add_hand
 
 OBJECT = "object"
 _DIVERGENCE_WARNINGS = np.array([int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQVEL),
                                   int(mujoco.mjtWarning.mjWARN_BADQACC)])
+
+
+def _quat_mul(a, b) -> tuple[float, ...]:
+    """The wxyz quaternion product a * b (rotation b, then a)."""
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return tuple(float(v) for v in out)
 
 
 @dataclass(frozen=True)
@@ -53,12 +61,27 @@ class GraspWorld:
     """One hand (floating) and one object (free body) with the package's physics settings."""
 
     def __init__(self, hand: HandSpec | str, obj: ObjectInstance, physics: PhysicsSettings = DEFAULT_PHYSICS,
-                 supports: Sequence[tuple[Sequence[float], Sequence[float], Sequence[float]]] = ()):
+                 supports: Sequence[tuple[Sequence[float], Sequence[float], Sequence[float]]] = (),
+                 rest: np.ndarray | None = None):
         """`supports`: static boxes (centre, half-sizes, wxyz quaternion; object frame) the object rests on,
-        such as a table top or a riser, so that fingers meet them as they would in the robot's scene."""
+        such as a table top or a riser, so that fingers meet them as they would in the robot's scene.
+        `rest`: the object's resting rotation under gravity (3x3, world from object; default upright), as an
+        upside-down mug rests; the object then sits at the origin turned so, and `world_T_object` maps
+        object-frame poses (a grasp's palm) into this world."""
         self.hand = get_hand(hand) if isinstance(hand, str) else hand
         self.obj = obj
         self.resting = bool(supports)
+        self.world_T_object = np.eye(4)
+        if rest is not None:
+            R = np.asarray(rest, dtype=float)
+            if R.shape != (3, 3):
+                raise DimensionError(f"rest must be a 3x3 rotation; got shape {R.shape}")
+            if not (np.all(np.isfinite(R)) and np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+                raise InvalidInputError("rest must be a rotation matrix (orthonormal, determinant +1)")
+            self.world_T_object[:3, :3] = R
+        self._rest_quat = matrix_to_quat_wxyz(self.world_T_object[:3, :3])
+        supports = [(self.world_T_object[:3, :3] @ np.asarray(c, float), h, _quat_mul(self._rest_quat, q))
+                    for c, h, q in supports]
         self.physics = physics
         root = ET.Element("mujoco", model=f"grasp_{self.hand.name}_{obj.object_class}")
         ET.SubElement(root, "compiler", angle="radian", autolimits="true")
@@ -109,11 +132,12 @@ class GraspWorld:
 
     # ---- state ---------------------------------------------------------------------------
     def reset(self) -> None:
-        """Object at rest at the origin (object frame = world frame), gravity off, hand parked above."""
+        """Object at rest at the origin (turned by `rest`, else object frame = world frame), gravity off, hand
+        parked above."""
         mujoco.mj_resetData(self.model, self.data)
         self.model.opt.gravity[:] = 0.0
         self.model.opt.noslip_iterations = self.physics.noslip_iterations
-        self.data.qpos[self._obj_qadr:self._obj_qadr + 7] = (0, 0, 0, 1, 0, 0, 0)
+        self.data.qpos[self._obj_qadr:self._obj_qadr + 7] = (0, 0, 0, *self._rest_quat)
         self.data.eq_active[self._pin] = 0
         self.set_palm_pose(pose_to_matrix((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)))
         mujoco.mj_forward(self.model, self.data)

@@ -9,7 +9,8 @@ is enough).
 
 The layout is configurable: `slots` places the objects ((x, y) from the table's centre, x forward,
 y to the robot's left; default `SLOTS`), `riser_height` sets the height of the stands they rest on
-(default `RISER_HEIGHT`).
+(default `RISER_HEIGHT`), and `upside_down` names the classes that stand on their rim (default the mug,
+see `UPSIDE_DOWN`; `upside_down=()` stands it upright).
 
 Arm actions are absolute joint targets (robosuite's JOINT_POSITION controller, absolute input), finger
 actions one value in [-1, 1] per independent finger joint; `arm_action(q, fingers)` assembles one.
@@ -54,6 +55,16 @@ RISER_HEIGHT = 0.12
 # clear of the objects on their risers.
 HOME_QPOS = (0.0, -0.3, 0.0, -2.52, 0.0, 2.34, 0.785)
 RISER_SCALE = 0.6  # a support's footprint relative to the part it carries
+# The mug stands upside down on its stand, as on a drying rack. Upright, the Panda reaches no grasp of it
+# that holds and leaves the opening free: its side grasps strike the stand or the Panda's own pedestal, and
+# what remains comes from above, over the opening (scripts/probe_availability.py: an affording grasp in 6
+# and 1 of the 33 mug episodes of seeds 1000-1099 for the SDH and the Armar-like hand). Upside down, the
+# grasps from above are the ones the database's hands make from below and from the side of a free mug
+# (27 and 27 of 33). Classes that may be presented so: those with a rim to stand on.
+UPSIDE_DOWN = ("mug",)
+INVERTIBLE = ("mug",)
+R_UPSIDE_DOWN = np.diag([1.0, -1.0, -1.0])  # half a turn about the object's x: the handle stays at +x
+Q_UPSIDE_DOWN = np.array([0.0, 1.0, 0.0, 0.0])
 # The human demonstrates at a side table of its own, so its hand never disturbs the robot's objects. The
 # demonstration object is presented on a stand, held in the air: the database's human grasps come from
 # every direction around a free object, and a table top would block half of them.
@@ -107,13 +118,22 @@ def controller_config(hand: str) -> dict:
 
 
 
-def riser_supports(inst: ObjectInstance) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """The riser blocks under an object: (centre xy, half-sizes xy, top z) in its frame, bbox bottom at z = -h/2.
+def riser_supports(inst: ObjectInstance, upside_down: bool = False) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The riser blocks under an object: (centre xy, half-sizes xy, top z) in its resting frame (its own frame,
+    or turned by R_UPSIDE_DOWN), bbox bottom at z = -h/2.
 
     Bottles and mugs stand on a block under the body, the sedan on one under its body (the wheels hang
-    free), the hammer on two: under the head and under the last 3 cm of the handle (the rest is free).
+    free), the hammer on two: under the head and under the last 3 cm of the handle (the rest is free). An
+    upside-down mug stands on its rim, on a block about as wide as the body (a narrower one would slip inside).
     """
     bottom = -0.5 * inst.size[2]
+    if upside_down:
+        if inst.object_class not in INVERTIBLE:
+            raise InvalidInputError(f"a {inst.object_class} cannot stand upside down (only {', '.join(INVERTIBLE)})")
+        body = [b for b in inst.boxes if b.part == "body"][0]
+        centre = (R_UPSIDE_DOWN @ np.asarray(body.center))[:2]
+        # 0.97: the rim's ring (the wall's outer face at the body's half-size) overhangs the block by a hair
+        return [(centre, 0.97 * np.asarray(body.half_sizes[:2], dtype=float), bottom)]
     out = []
     for b in inst.boxes:
         c, h = np.asarray(b.center), np.asarray(b.half_sizes)
@@ -156,6 +176,18 @@ def check_riser_height(height: float) -> float:
     return h
 
 
+def check_upside_down(classes: Sequence[str]) -> tuple[str, ...]:
+    """The object classes to present upside down, checked: known classes that can stand so."""
+    if isinstance(classes, str):
+        classes = (classes,)
+    out = tuple(classes)
+    for c in out:
+        check_name("object class", c, OBJECT_CLASSES)
+        if c not in INVERTIBLE:
+            raise InvalidInputError(f"a {c} cannot stand upside down (only {', '.join(INVERTIBLE)})")
+    return out
+
+
 class TaskGraspImitation(ManipulationEnv):
     """Table, candidate objects, Panda + robot hand, and a human hand that demonstrates a hidden task."""
 
@@ -170,6 +202,7 @@ class TaskGraspImitation(ManipulationEnv):
         physics: PhysicsSettings = DEFAULT_PHYSICS,
         slots: Sequence[tuple[float, float]] | None = None,
         riser_height: float = RISER_HEIGHT,
+        upside_down: Sequence[str] = UPSIDE_DOWN,
         control_freq: int = 20,
         horizon: int = 400,
         has_renderer: bool = False,
@@ -182,6 +215,7 @@ class TaskGraspImitation(ManipulationEnv):
             check_name("object class", c, OBJECT_CLASSES)
         self.slots = check_slots(SLOTS if slots is None else slots, len(objects))
         self.riser_height = check_riser_height(riser_height)
+        self.upside_down = check_upside_down(upside_down)
         if task is not None:
             check_name("task", task, TASKS)
         self.robot_hand = robot_hand
@@ -243,7 +277,7 @@ class TaskGraspImitation(ManipulationEnv):
             ET.SubElement(world, "body", name="demo_anchor", mocap="true", pos=f"{cx} {cy} {z}")
         for i, (inst, (x, y), yaw) in enumerate(zip(self.instances, self.slots, self.yaws)):
             c, sn = np.cos(yaw), np.sin(yaw)
-            for k, (xy, half, top) in enumerate(riser_supports(inst)):
+            for k, (xy, half, top) in enumerate(riser_supports(inst, inst.object_class in self.upside_down)):
                 height = self.riser_height + top + 0.5 * inst.size[2]
                 cx, cy = x + c * xy[0] - sn * xy[1], y + sn * xy[0] + c * xy[1]
                 ET.SubElement(world, "geom", name=f"riser{i}_{k}", type="box",
@@ -335,6 +369,8 @@ class TaskGraspImitation(ManipulationEnv):
         for obj, (x, y), yaw in zip(self.objects, self.slots, self.yaws):
             inst = obj.instance
             quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+            if inst.object_class in self.upside_down:  # turned first, then yawed about the world's vertical
+                mujoco.mju_mulQuat(quat, quat.copy(), Q_UPSIDE_DOWN)
             pos = (x, y, TABLE_TOP + self.riser_height + 0.5 * inst.size[2] + 0.001)
             self.sim.data.set_joint_qpos(obj.joints[0], np.r_[pos, quat])
         if self.demo:
@@ -538,7 +574,8 @@ class TaskGraspImitation(ManipulationEnv):
         """The objects on the table the robot may pick, with their current poses."""
         from taskgrasp_skill.skill import Candidate
 
-        return [Candidate(o.name, o.instance, self.body_pose(b), b, self._supports(i, b))
+        return [Candidate(o.name, o.instance, self.body_pose(b), b, self._supports(i, b),
+                          R_UPSIDE_DOWN.copy() if o.instance.object_class in self.upside_down else None)
                 for i, (o, b) in enumerate(zip(self.objects, self.object_body_ids))]
 
     def _supports(self, index: int, body: int) -> tuple:

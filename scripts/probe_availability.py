@@ -10,7 +10,9 @@ ceiling for the loop's task success in that scene. The skill never sees the tuto
 judge's view, for deciding on a scene's layout.
 
     python scripts/probe_availability.py --robot sdh [--seed 1000] [--episodes 100] [--tasks pouring dish_washing]
-        [--slots X,Y X,Y X,Y] [--riser-height H] [--workers 2] [--json FILE]
+        [--slots X,Y X,Y X,Y] [--riser-height H] [--upside-down [CLASS ...]] [--workers 2] [--json FILE]
+
+`--upside-down` with no class stands every object upright (the default scene turns the mug over).
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 
-def _probe(args: tuple[str, list[int], list[str] | None, tuple | None, float | None]) -> list[dict]:
-    robot, seeds, tasks, slots, riser_height = args
+def _probe(args: tuple[str, list[int], list[str] | None, tuple | None, float | None, tuple | None]) -> list[dict]:
+    robot, seeds, tasks, slots, riser_height, upside_down = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import robosuite
 
@@ -40,7 +42,9 @@ def _probe(args: tuple[str, list[int], list[str] | None, tuple | None, float | N
     out = []
     for s in seeds:
         env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=s,
-                             slots=slots, riser_height=scene.RISER_HEIGHT if riser_height is None else riser_height)
+                             slots=slots, riser_height=scene.RISER_HEIGHT if riser_height is None else riser_height,
+                             upside_down=scene.UPSIDE_DOWN if upside_down is None else upside_down)
+        env.reset()  # as run_episode does: the bench's episode of this seed shows this demonstration
         task = env.demo.task
         if tasks and task not in tasks:
             env.close()
@@ -77,6 +81,7 @@ def main() -> None:
     ap.add_argument("--tasks", nargs="+", default=None, help="probe only episodes whose true task is one of these")
     ap.add_argument("--slots", nargs="+", type=_slot, default=None, help="x,y per object (default: the scene's)")
     ap.add_argument("--riser-height", type=float, default=None)
+    ap.add_argument("--upside-down", nargs="*", default=None, help="classes standing on their rim (none: all upright)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -89,7 +94,8 @@ def main() -> None:
     slots = tuple(args.slots) if args.slots else None
     rows = []
     with ProcessPoolExecutor(args.workers) as pool:
-        jobs = pool.map(_probe, [(args.robot, p, args.tasks, slots, args.riser_height) for p in parts])
+        upside_down = None if args.upside_down is None else tuple(args.upside_down)
+        jobs = pool.map(_probe, [(args.robot, p, args.tasks, slots, args.riser_height, upside_down) for p in parts])
         for chunk in tqdm(jobs, total=len(parts), desc=f"probe {args.robot}"):
             rows += chunk
     print(f"{'seed':>5} {'task':<13} {'object':<8} {'hypotheses':>10} {'reachable':>9} {'held':>5} {'affording':>9}")
@@ -108,7 +114,7 @@ def main() -> None:
         print(f"  {'all':<13} {sum(total):>3} of {len(total):>3} ({100 * sum(total) / len(total):.0f}%)")
     if args.json:
         atomic_write_text(args.json, json.dumps({"robot": args.robot, "slots": slots, "riser_height": args.riser_height,
-                                                 "episodes": rows}, indent=1))
+                                                 "upside_down": args.upside_down, "episodes": rows}, indent=1))
 
 
 if __name__ == "__main__":

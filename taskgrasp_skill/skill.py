@@ -72,6 +72,8 @@ class Candidate:
     # boxes the object rests on (table top, riser), as (centre, half-sizes, wxyz quaternion) in its frame:
     # the simulated grasps meet them as the executed one will
     supports: tuple = ()
+    # how it rests under gravity, if not upright (3x3, world-aligned from object, yaw aside): an upside-down mug
+    rest: np.ndarray | None = None
 
 
 class SkillWorld(Protocol):
@@ -387,7 +389,7 @@ class TaskGraspSkill:
         towards = candidate.world_T_object[:2, 3] - world_T_base[:2, 3]
         towards /= max(np.linalg.norm(towards), 1e-9)
         weights = self.task_weights(task)
-        sim = GraspWorld(self.hand, candidate.instance, supports=candidate.supports)
+        sim = GraspWorld(self.hand, candidate.instance, supports=candidate.supports, rest=candidate.rest)
         samples = volume_samples(candidate.instance)
         ranked: list[GraspChoice] = []
         reachable: list[GraspChoice] = []
@@ -513,7 +515,7 @@ class TaskGraspSkill:
         pre = self.hand.preshape(g.hypothesis.preshape)
         sim.reset()
         sim.set_fingers(np.asarray(pre.open))
-        sim.set_palm_pose(g.object_T_palm)
+        sim.set_palm_pose(sim.world_T_object @ g.object_T_palm)
         try:
             # the palm travels what the arm's squeeze waypoint travels (the gap), not the database's deeper
             # squeeze: on its supports the object is not pinned, so a deeper push shoves it into or off its

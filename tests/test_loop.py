@@ -111,6 +111,21 @@ def test_the_layout_is_configurable_and_objects_rest_where_it_says():
     env.close()
 
 
+def test_the_mug_stands_upside_down_by_default_and_upright_on_request():
+    """After reset (physics settled), the default scene's mug stands on its rim on its stand; upright if asked."""
+    from taskgrasp_skill.envs.imitation import TABLE_TOP
+
+    for upside_down, z_sign in (((("mug",)), -1.0), ((), 1.0)):
+        env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", objects=("mug",),
+                             upside_down=upside_down, seed=5)
+        cand = env.candidates()[0]
+        assert z_sign * cand.world_T_object[2, 2] > 0.999  # its opening's axis points down (up)
+        assert (cand.rest is not None) == bool(upside_down)  # the skill's grasp world rests it the same way
+        # it rests on the stand's top, at the stand's height
+        assert abs(cand.world_T_object[2, 3] - (TABLE_TOP + env.riser_height + 0.5 * cand.instance.size[2])) < 0.005
+        env.close()
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"slots": ((0.0, 0.0), (0.0, 0.1), (0.0, 0.3))}, "apart"),
     ({"slots": ((0.0, 0.0), (0.9, 0.0), (0.0, 0.3))}, "on the table"),
@@ -119,6 +134,7 @@ def test_the_layout_is_configurable_and_objects_rest_where_it_says():
     ({"slots": (0.0, 0.3, 0.0)}, "pairs"),
     ({"riser_height": 0.0}, "riser_height"),
     ({"riser_height": float("nan")}, "riser_height"),
+    ({"upside_down": ("sedan",)}, "cannot stand upside down"),
 ])
 def test_a_bad_layout_is_refused(kwargs, match):
     from taskgrasp_skill.envs.gym import ImitationGymEnv
@@ -354,7 +370,7 @@ def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
         cand = skill.plan.object.candidate  # as planned: after the lift its supports lie elsewhere
         assert cand.name == out.chosen_object
         obj, samples = cand.instance, volume_samples(cand.instance)
-        world = GraspWorld(skill.hand, obj, supports=cand.supports)
+        world = GraspWorld(skill.hand, obj, supports=cand.supports, rest=cand.rest)
         expected, verdicts = 0, {}
         for g in skill.plan.grasps:
             if g.simulated is None or not g.stable:
@@ -362,7 +378,7 @@ def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
             pre = skill.hand.preshape(g.hypothesis.preshape)
             world.reset()
             world.set_fingers(np.asarray(pre.open))
-            world.set_palm_pose(g.object_T_palm)
+            world.set_palm_pose(world.world_T_object @ g.object_T_palm)
             world.grasp(np.asarray(pre.closed), advance=g.advance)
             object_T_world = np.linalg.inv(world.object_pose())
             tips = world.fingertips()

@@ -42,3 +42,47 @@ def test_an_object_on_its_supports_rests_under_gravity(cls):
         w.step(int(0.5 / w.model.opt.timestep))
         drop = -w.object_pose()[2, 3]
         assert (drop > 0.5) if expect_fall else (abs(drop) < 0.003), (cls, supported, drop)
+
+
+def _upside_down_world(with_stand: bool) -> GraspWorld:
+    """A mug turned upside down in the grasp world, on its stand as the robot's scene builds it (or on nothing)."""
+    from taskgrasp_skill.envs.imitation import Q_UPSIDE_DOWN, R_UPSIDE_DOWN
+
+    obj = make_object("mug", 4)
+    supports = []
+    if with_stand:
+        # the stand comes in the world-aligned resting frame; GraspWorld takes supports in the object's frame
+        q_object_from_rest = (Q_UPSIDE_DOWN[0], *(-Q_UPSIDE_DOWN[1:]))
+        for xy, half, top in riser_supports(obj, upside_down=True):
+            centre = R_UPSIDE_DOWN.T @ np.array([xy[0], xy[1], top - 0.04])
+            supports.append((centre, (half[0], half[1], 0.04), q_object_from_rest))
+    return GraspWorld("sdh", obj, supports=supports, rest=R_UPSIDE_DOWN)
+
+
+def test_an_upside_down_mug_rests_on_its_rim_on_its_stand():
+    for with_stand in (True, False):
+        w = _upside_down_world(with_stand)
+        # turned: its opening (object +z) points down in the world, its handle (object +x) stays level
+        R = w.object_pose()[:3, :3]
+        assert R[2, 2] < -0.999 and abs(R[2, 0]) < 1e-6
+        w.model.opt.gravity[:] = (0.0, 0.0, -9.81)
+        mujoco.mj_forward(w.model, w.data)
+        w.step(int(0.5 / w.model.opt.timestep))
+        drop = -w.object_pose()[2, 3]
+        tilt = np.degrees(np.arccos(np.clip(-w.object_pose()[2, 2], -1.0, 1.0)))
+        if with_stand:
+            assert abs(drop) < 0.003 and tilt < 2.0, (drop, tilt)  # it stands on its rim, still
+        else:
+            assert drop > 0.5  # nothing else holds it up
+
+
+def test_a_rest_that_is_no_rotation_is_refused():
+    from taskgrasp_skill.exceptions import DimensionError, InvalidInputError
+
+    obj = make_object("mug", 4)
+    with pytest.raises(DimensionError, match="3x3"):
+        GraspWorld("sdh", obj, rest=np.eye(4))
+    with pytest.raises(InvalidInputError, match="rotation"):
+        GraspWorld("sdh", obj, rest=np.diag([1.0, 1.0, -1.0]))  # a mirror, not a turn
+    with pytest.raises(InvalidInputError, match="cannot stand upside down"):
+        riser_supports(make_object("sedan", 4), upside_down=True)
