@@ -26,7 +26,7 @@ def _imitate(args: argparse.Namespace) -> int:
     import robosuite
     from tqdm import tqdm
 
-    import taskgrasp_skill.envs.imitation  # noqa: F401  (registers TaskGraspImitation)
+    from taskgrasp_skill.envs.imitation import UPSIDE_DOWN  # importing it registers TaskGraspImitation
     from taskgrasp_skill.loop import run_episode, summarize
     from taskgrasp_skill.record import EpisodeRecorder
     from taskgrasp_skill.skill import TaskGraspSkill
@@ -44,7 +44,7 @@ def _imitate(args: argparse.Namespace) -> int:
             seed = int(rng.integers(2**31 - 1))
             for r in robots:  # the same seed gives the same table and demonstration for both hands
                 env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=r, demos=demos, task=args.task,
-                                     seed=seed)
+                                     seed=seed, upside_down=() if args.upright else UPSIDE_DOWN)
                 skills[r].seed(seed)
                 out = run_episode(env, skills[r], ep, recorder=recorder, noise=args.noise,
                                   constraints=not args.no_constraints)
@@ -98,6 +98,7 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of tables and demonstrations (default: 0)")
     p.add_argument("--noise", type=float, default=0.0, help="sensor noise (std) on the perceived features")
     p.add_argument("--no-constraints", action="store_true", help="perceive no constraint features (partial)")
+    p.add_argument("--upright", action="store_true", help="stand the mug upright (the default table turns it over)")
     p.add_argument("--json", default=None, help="also write every outcome to this JSON file")
     p.add_argument("--verbose", action="store_true", help="print each episode's outcome")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

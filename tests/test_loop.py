@@ -198,6 +198,23 @@ def test_imitate_command_writes_a_recording(tmp_path, capsys):
     assert outcome["robot_hand"] == "sdh" and outcome["true_task"] in outcome["task_probabilities"]
 
 
+def test_imitate_command_stands_the_mug_upright_on_request(tmp_path, monkeypatch):
+    """`--upright` reaches the env: every table the command builds then has the mug standing on its base."""
+    from taskgrasp_skill.cli import main
+    from taskgrasp_skill.envs.imitation import TaskGraspImitation
+
+    seen = []
+    init = TaskGraspImitation.__init__
+
+    def spy(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        seen.append(self.upside_down)
+
+    monkeypatch.setattr(TaskGraspImitation, "__init__", spy)
+    assert main(["imitate", "--robot", "sdh", "--episodes", "1", "--quiet", "--task", "pouring", "--upright"]) == 0
+    assert seen and all(u == () for u in seen)
+
+
 def test_a_goal_distribution_is_served_in_proportion():
     """Under 'bayes', objects are scored by expected affordance and grasps by the goal-weighted mixture."""
     demos = load_demos(MODELS)
