@@ -128,8 +128,7 @@ def riser_supports(inst: ObjectInstance, upside_down: bool = False) -> list[tupl
     """
     bottom = -0.5 * inst.size[2]
     if upside_down:
-        if inst.object_class not in INVERTIBLE:
-            raise InvalidInputError(f"a {inst.object_class} cannot stand upside down (only {', '.join(INVERTIBLE)})")
+        check_upside_down((inst.object_class,))
         body = [b for b in inst.boxes if b.part == "body"][0]
         centre = (R_UPSIDE_DOWN @ np.asarray(body.center))[:2]
         # 0.97: the rim's ring (the wall's outer face at the body's half-size) overhangs the block by a hair

@@ -18,10 +18,22 @@ judge's view, for deciding on a scene's layout.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+
+
+@functools.lru_cache(maxsize=None)
+def _skill_and_demos(robot: str):
+    """One skill and the demonstrations per worker process and hand (jobs are single episodes)."""
+    from taskgrasp_skill.skill import TaskGraspSkill
+    from taskgrasp_skill.train import default_models_dir, load_demos
+
+    folder = default_models_dir()
+    # every hypothesis of the draw is checked and simulated: the ceiling, not the skill's budget
+    return TaskGraspSkill(robot, folder, max_ik_attempts=10**6, n_simulated=10**6), load_demos(folder)
 
 
 def _probe(args: tuple[str, list[int], list[str] | None, tuple | None, float | None, tuple | None]) -> list[dict]:
@@ -31,14 +43,9 @@ def _probe(args: tuple[str, list[int], list[str] | None, tuple | None, float | N
 
     import taskgrasp_skill.envs.imitation as scene
     from taskgrasp_skill.loop import affording_grasps
-    from taskgrasp_skill.skill import TaskGraspSkill
-    from taskgrasp_skill.train import default_models_dir, load_demos
     from taskgrasp_skill.tutor import AFFORDING_CLASSES
 
-    folder = default_models_dir()
-    demos = load_demos(folder)
-    # every hypothesis of the draw is checked and simulated: the ceiling, not the skill's budget
-    skill = TaskGraspSkill(robot, folder, max_ik_attempts=10**6, n_simulated=10**6)
+    skill, demos = _skill_and_demos(robot)
     out = []
     for s in seeds:
         env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=s,
