@@ -176,8 +176,18 @@ class TaskGraspSkill:
         seed: int = 0,
         goal_networks: str = "full",
         decision: str = "bayes",
+        check_advance: float | None = None,
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
+        # check_advance caps how far the simulated check's palm advances while the fingers close; None: the
+        # whole gap the squeeze waypoint commands. The compliant arm achieves less (the SDH's palm 0-11 mm on
+        # hammers and mugs where the check's weld goes 11-28 mm), but a 1 cm cap moved task success by +5 / +2
+        # points (SDH / Armar) on seeds 1000-1099 and -1 / -5 on 2000-2099 (docs/loop_findings.md)
+        if check_advance is not None and (
+                isinstance(check_advance, bool) or not isinstance(check_advance, (int, float, np.integer, np.floating))
+                or not 0.0 <= float(check_advance) <= 0.05):
+            raise InvalidInputError(f"check_advance must be None or a distance of 0-0.05 m; got {check_advance!r}")
+        self.check_advance = None if check_advance is None else float(check_advance)
         # BN^H over every feature by default: the HITON-selected networks (Fig. 8) may drop features that
         # separate tasks only jointly (pouring vs dish washing: the contact centre's height for the
         # object's size); on the held-out demonstrations the full networks were at least as accurate
@@ -517,10 +527,11 @@ class TaskGraspSkill:
         sim.set_fingers(np.asarray(pre.open))
         sim.set_palm_pose(sim.world_T_object @ g.object_T_palm)
         try:
-            # the palm travels what the arm's squeeze waypoint travels (the gap), not the database's deeper
-            # squeeze: on its supports the object is not pinned, so a deeper push shoves it into or off its
-            # riser and marks grasps unstable that the compliant arm executes fine
-            sim.grasp(np.asarray(pre.closed), advance=g.advance)
+            # the palm travels what the arm's squeeze waypoint travels (the gap; at most `check_advance`), not
+            # the database's deeper squeeze: on its supports the object is not pinned, so a deeper push shoves
+            # it into or off its riser and marks grasps unstable that the compliant arm executes fine
+            advance = g.advance if self.check_advance is None else min(g.advance, self.check_advance)
+            sim.grasp(np.asarray(pre.closed), advance=advance)
             contacts = sim.hand_object_contacts()
             if not contacts:
                 g.reason = "closes on nothing in simulation"

@@ -75,6 +75,9 @@ def test_bad_input_is_refused(tmp_path):
         robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, task="juggling")
     with pytest.raises(UnknownNameError):
         TaskGraspSkill("shadow", MODELS)
+    for bad in (-0.01, 0.2, float("nan"), "1cm", True):
+        with pytest.raises(InvalidInputError, match="check_advance"):
+            TaskGraspSkill("sdh", MODELS, check_advance=bad)
     skill = TaskGraspSkill("sdh", MODELS)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=3)
     demo = dict(env.demo_observation)
@@ -435,3 +438,32 @@ def test_the_summary_splits_task_success_into_availability_choice_and_execution(
     assert s["chosen_when_available"] == pytest.approx(2 / 3)  # of the three with an affording grasp
     assert s["success_when_chosen"] == pytest.approx(1 / 2)  # the second was executed off its simulation
     assert s["task_success"] == pytest.approx(2 / 6)
+
+
+def test_the_checks_palm_advance_can_be_capped():
+    """`check_advance` caps how far the simulated check's palm moves while the fingers close: measured on the
+    palm's final pose in the object's frame (the mug stands on its stand, so it does not give way)."""
+    import copy
+
+    from taskgrasp_skill.envs.grasp_world import GraspWorld
+    from taskgrasp_skill.envs.transforms import invert
+    from taskgrasp_skill.trials import volume_samples
+
+    skill = TaskGraspSkill("sdh", MODELS, seed=1)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=load_demos(MODELS), seed=1038)
+    skill.seed(1038)
+    env.reset()
+    skill.observe(env.demo_observation)
+    plan = skill.plan_episode(env, skill.infer_goal())
+    cand = plan.object.candidate
+    g = next(g for g in plan.grasps if g.simulated is not None and g.advance > 0.02)
+    travelled = {}
+    for cap in (None, 0.0):
+        skill.check_advance = cap
+        h = copy.copy(g)
+        world = GraspWorld(skill.hand, cand.instance, supports=cand.supports, rest=cand.rest)
+        skill._simulate(world, volume_samples(cand.instance), cand.instance, h, {plan.goal.task: 1.0})
+        # along the approach (+z of the palm), from where the close started to where it ended
+        travelled[cap] = float(invert(g.object_T_palm)[2, 3] - invert(h.simulated.object_T_palm)[2, 3])
+    env.close()
+    assert travelled[0.0] < 0.006 < 0.012 < travelled[None], travelled
