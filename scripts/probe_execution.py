@@ -1,0 +1,158 @@
+"""How well the skill's simulated check predicts the robot: every grasp that held in the check, executed.
+
+For each seeded episode (the benchmark's seeds give the same scenes and demonstrations), the skill plans
+as in the loop; then each of the grasps that held in its simulated check (up to `--max-grasps`, in the
+skill's ranking order) is executed on the robot in a fresh copy of the episode, as if the skill had chosen
+it. Per grasp it reports the check's verdict (held and affording the true task by the tutor's rules, as
+simulated), the robot's outcome (held through the lift, task success), and how far the palm advanced
+along its approach while the fingers closed, in the check and on the robot (the palm-to-object distance
+along the approach axis at the grip lock, against the planned grasp pose). Where the two advances part,
+the check closed the hand round a different grasp than the arm does. Like the availability probe this
+is the judge's view (the tutor's rules), for work on the check and the execution; the skill never sees it.
+
+    python scripts/probe_execution.py --robot sdh [--seed 1000] [--episodes 10] [--seeds S ...]
+        [--tasks dish_washing] [--max-grasps 8] [--check-advance M] [--workers 2] [--json FILE]
+
+`--seeds` lists the episodes' seeds explicitly (instead of `--episodes` from `--seed`); `--check-advance`
+sets how far the check's palm may advance while the fingers close (the skill's `check_advance`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+
+@functools.lru_cache(maxsize=None)
+def _demos():
+    from taskgrasp_skill.train import default_models_dir, load_demos
+
+    return load_demos(default_models_dir())
+
+
+def _episode(robot: str, seed: int, check_advance: float | None = None, base=None, grasp=None):
+    """One seeded episode: the skill's own plan, or, given `base` (an earlier plan of the same episode) and
+    one of its `grasp`s, that grasp executed in a fresh copy of the scene without planning again.
+
+    Returns (outcome, the plan, the palm's advance on the robot at the grip lock, or None).
+    """
+    import robosuite
+
+    import taskgrasp_skill.envs.imitation  # noqa: F401  (registers the environment)
+    from taskgrasp_skill.envs.transforms import invert
+    from taskgrasp_skill.loop import run_episode
+    from taskgrasp_skill.skill import Plan, TaskGraspSkill
+    from taskgrasp_skill.train import default_models_dir
+
+    extra = {} if check_advance is None else {"check_advance": check_advance}
+    skill = TaskGraspSkill(robot, default_models_dir(), seed=seed, **extra)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=_demos(), seed=seed)
+    skill.seed(seed)
+    plan_episode, act = skill.plan_episode, skill.act
+    seen: dict = {}
+
+    def plan(world, goal=None):
+        if base is None:
+            p = plan_episode(world, goal)
+        else:  # the same scene (same seed): the earlier plan's grasp, its motion solved in this copy
+            p = Plan(base.goal, base.object, base.grasps, grasp,
+                     skill._waypoints(world, base.object.candidate, grasp))
+            skill.plan, skill._cursor, skill._locked, skill._last_fingers = p, (0, 0), None, None
+        seen["plan"] = p
+        return p
+
+    def stepped(obs=None, world=None):
+        if "lock" not in seen and skill.phase == "lock":  # the first step of the lock: the close is over
+            p = seen["plan"]
+            palm_T_object = invert(world.robot_palm_pose()) @ world.body_pose(p.object.candidate.body)
+            seen["lock"] = float(invert(p.grasp.object_T_palm)[2, 3] - palm_T_object[2, 3])
+        return act(obs, world)
+
+    skill.plan_episode, skill.act = plan, stepped
+    try:
+        out = run_episode(env, skill, seed)
+    finally:
+        env.close()
+    return out, seen["plan"], seen.get("lock")
+
+
+def _probe(args: tuple[str, int, list[str] | None, int, float | None]) -> list[dict]:
+    robot, seed, tasks, max_grasps, check_advance = args
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from taskgrasp_skill.envs.transforms import invert
+    from taskgrasp_skill.loop import affording_grasps
+
+    out, base, _ = _episode(robot, seed, check_advance)
+    stable = [g for g in base.grasps if g.simulated is not None and g.stable]
+    if (tasks and out.true_task not in tasks) or not stable:
+        return []
+    cand = base.object.candidate
+    h = float(cand.instance.size[2])
+    affording = {id(g) for g in affording_grasps(robot, cand, stable, out.true_task)}
+    rows = []
+    for k, g in enumerate(stable[:max_grasps]):
+        o, _, robot_advance = _episode(robot, seed, check_advance, base, g)
+        check_advance_done = float(invert(g.object_T_palm)[2, 3] - invert(g.simulated.object_T_palm)[2, 3])
+        rows.append({
+            "seed": seed, "task": out.true_task, "object": cand.instance.object_class, "grasp": k,
+            "chosen": g is base.grasp, "preshape": g.hypothesis.preshape, "affordance": g.affordance,
+            "check_affording": id(g) in affording, "coc_z_over_h": float(np.asarray(g.features["coc"])[2]) / h,
+            "robot_held": o.held, "robot_success": o.success, "reason": o.reason,
+            "advance_commanded": float(g.advance), "advance_check": check_advance_done,
+            "advance_robot": robot_advance,
+        })
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robot", default="sdh", choices=["sdh", "armar"])
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--seeds", nargs="+", type=int, default=None, help="these seeds instead of --seed/--episodes")
+    ap.add_argument("--tasks", nargs="+", default=None, help="probe only episodes whose true task is one of these")
+    ap.add_argument("--max-grasps", type=int, default=8, help="grasps that held in the check executed per episode")
+    ap.add_argument("--check-advance", type=float, default=None, help="metres (default: the skill's)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    from tqdm import tqdm
+
+    from taskgrasp_skill.io import atomic_write_text
+
+    seeds = args.seeds or list(range(args.seed, args.seed + args.episodes))
+    rows: list[dict] = []
+    with ProcessPoolExecutor(args.workers) as pool:
+        jobs = pool.map(_probe, [(args.robot, s, args.tasks, args.max_grasps, args.check_advance) for s in seeds])
+        for chunk in tqdm(jobs, total=len(seeds), desc=f"execute {args.robot}"):
+            rows += chunk
+    print(f"{'seed':>5} {'task':<13} {'object':<7} {'k':>2} {'check':>6} {'robot':>6} {'coc z/h':>7} "
+          f"{'advance: commanded':>18} {'check':>6} {'robot':>6}  reason")
+    for r in rows:
+        rob = "-" if r["advance_robot"] is None else f"{1000 * r['advance_robot']:.0f}"
+        print(f"{r['seed']:>5} {r['task']:<13} {r['object']:<7} {r['grasp']:>2}{'*' if r['chosen'] else ' '}"
+              f"{'yes' if r['check_affording'] else 'no':>5} {'yes' if r['robot_success'] else 'no':>6} "
+              f"{r['coc_z_over_h']:>+7.2f} {1000 * r['advance_commanded']:>16.0f}mm {1000 * r['advance_check']:>5.0f} "
+              f"{rob:>6}  {r['reason'][:50]}")
+    if rows:
+        agree = sum(r["check_affording"] == r["robot_success"] for r in rows)
+        both = sum(r["check_affording"] and r["robot_success"] for r in rows)
+        print(f"\n{len(rows)} grasps executed: the check's verdict (affording as simulated) matched the robot's "
+              f"task success in {agree}; affording in the check {sum(r['check_affording'] for r in rows)}, "
+              f"of those successful on the robot {both}; successful on the robot {sum(r['robot_success'] for r in rows)}")
+        adv = [(r["advance_check"], r["advance_robot"]) for r in rows if r["advance_robot"] is not None]
+        if adv:
+            c, r_ = np.array(adv).T
+            print(f"palm advance while closing, median: check {1000 * np.median(c):.0f} mm, robot {1000 * np.median(r_):.0f} mm")
+    if args.json:
+        atomic_write_text(args.json, json.dumps({"robot": args.robot, "check_advance": args.check_advance,
+                                                 "grasps": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
