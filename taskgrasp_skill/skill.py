@@ -181,8 +181,8 @@ class TaskGraspSkill:
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         # check_advance caps how far the simulated check's palm advances while the fingers close; None: the
         # whole gap the squeeze waypoint commands. The compliant arm achieves less (the SDH's palm 0-11 mm on
-        # hammers and mugs where the check's weld goes 11-28 mm), but a 1 cm cap moved task success by +5 / +2
-        # points (SDH / Armar) on seeds 1000-1099 and -1 / -5 on 2000-2099 (docs/loop_findings.md)
+        # hammers and mugs where the check's weld goes 11-28 mm), but a 1 cm cap moved task success by +4 / -5
+        # episodes (SDH / Armar) over seeds 1000-1099, 2000-2099 and 3000-3099 (docs/loop_findings.md)
         if check_advance is not None and (
                 isinstance(check_advance, bool) or not isinstance(check_advance, (int, float, np.integer, np.floating))
                 or not 0.0 <= float(check_advance) <= 0.05):
