@@ -4,7 +4,7 @@
 `taskgrasp_skill` registers the ids, ENV_ID and MACRO_ENV_ID, in `taskgrasp_skill/__init__.py`). Observations are one float32 vector (see `ImitationGymEnv.observation_layout`);
 actions are normalised to [-1, 1]: seven arm joint targets over the Panda's joint ranges, then one per
 independent finger joint. The hidden task is not observed; `info["task"]` reveals it for evaluation only.
-`slots`, `riser_height` and `upside_down` set the table's layout as in `TaskGraspImitation`.
+`slots`, `riser_height`, `upside_down` and `on_side` set the table's layout as in `TaskGraspImitation`.
 """
 
 from __future__ import annotations
@@ -48,20 +48,22 @@ class ImitationGymEnv(gym.Env):
     def __init__(self, robot_hand: str = "sdh", objects: tuple[str, ...] = ("hammer", "sedan", "mug"),
                  models_dir: str | Path | None = None, task: str | None = None, horizon: int = 200,
                  render_mode: str | None = None, slots: Sequence[tuple[float, float]] | None = None,
-                 riser_height: float | None = None, upside_down: Sequence[str] | None = None):
+                 riser_height: float | None = None, upside_down: Sequence[str] | None = None,
+                 on_side: Sequence[str] = ()):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         if render_mode is not None:
             check_name("render mode", render_mode, self.metadata["render_modes"])
         from taskgrasp_skill.train import default_models_dir, load_demos
 
         self.robot_hand, self.objects, self.task = robot_hand, tuple(objects), task
-        from taskgrasp_skill.envs.imitation import (RISER_HEIGHT, SLOTS, UPSIDE_DOWN, check_riser_height, check_slots,
-                                                    check_upside_down)
+        from taskgrasp_skill.envs.imitation import (RISER_HEIGHT, SLOTS, UPSIDE_DOWN, check_presentation,
+                                                    check_riser_height, check_slots)
 
         # checked here, so a bad layout fails at construction rather than at the first reset
         self.slots = check_slots(SLOTS if slots is None else slots, len(self.objects))
         self.riser_height = check_riser_height(RISER_HEIGHT if riser_height is None else riser_height)
-        self.upside_down = check_upside_down(UPSIDE_DOWN if upside_down is None else upside_down)
+        self.upside_down, self.on_side = check_presentation(UPSIDE_DOWN if upside_down is None else upside_down,
+                                                            on_side)
         self.models_dir = Path(models_dir) if models_dir is not None else default_models_dir()
         self.demos = load_demos(self.models_dir)
         self.horizon, self.render_mode = horizon, render_mode
@@ -111,7 +113,8 @@ class ImitationGymEnv(gym.Env):
             self._env.close()
         self._env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=self.robot_hand,
                                    objects=self.objects, demos=self.demos, task=self.task, seed=env_seed,
-                                   slots=self.slots, riser_height=self.riser_height, upside_down=self.upside_down)
+                                   slots=self.slots, riser_height=self.riser_height, upside_down=self.upside_down,
+                                   on_side=self.on_side)
         self._env.reset()
         from taskgrasp_skill.trials import compute_features, volume_samples
 

@@ -9,11 +9,13 @@ is enough).
 
 The layout is configurable: `slots` places the objects ((x, y) from the table's centre, x forward,
 y to the robot's left; default `SLOTS`), `riser_height` sets the height of the stands they rest on
-(default `RISER_HEIGHT`), and `upside_down` names the classes that stand on their rim (default the mug,
-see `UPSIDE_DOWN`; `upside_down=()` stands it upright).
+(default `RISER_HEIGHT`), `upside_down` names the classes that stand on their rim (default the mug,
+see `UPSIDE_DOWN`; `upside_down=()` stands it upright), and `on_side` those that lie on their side on two
+rails (none by default; see `ON_SIDE_CLASSES`).
 
 Arm actions are absolute joint targets (robosuite's JOINT_POSITION controller, absolute input), finger
-actions one value in [-1, 1] per independent finger joint; `arm_action(q, fingers)` assembles one.
+actions one value in [-1, 1] per independent finger joint (`TaskGraspSkill.finger_command` maps joint targets
+onto them).
 """
 
 from __future__ import annotations
@@ -65,6 +67,14 @@ UPSIDE_DOWN = ("mug",)
 INVERTIBLE = ("mug",)
 R_UPSIDE_DOWN = np.diag([1.0, -1.0, -1.0])  # half a turn about the object's x: the handle stays at +x
 Q_UPSIDE_DOWN = np.array([0.0, 1.0, 0.0, 0.0])
+# Lying on its side (`on_side`), a round body rests on two rails along its axis, as in a dish rack: the
+# grasps from above are then the database's side grasps of a free object, along the whole body, base end
+# included (scripts/bench_imitation.py --on-side mug; docs/loop_findings.md). Not the default: see there.
+ON_SIDE_CLASSES = ("mug", "bottle")
+# a quarter turn about the object's x: the handle stays at +x (level), the opening faces the world's -y
+R_ON_SIDE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+Q_ON_SIDE = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
+RAIL_SPREAD = 0.6  # the rails run at +-0.6 of the body's radius from its axis, so it cannot roll off
 # The human demonstrates at a side table of its own, so its hand never disturbs the robot's objects. The
 # demonstration object is presented on a stand, held in the air: the database's human grasps come from
 # every direction around a free object, and a table top would block half of them.
@@ -118,15 +128,30 @@ def controller_config(hand: str) -> dict:
 
 
 
-def riser_supports(inst: ObjectInstance, upside_down: bool = False) -> list[tuple[np.ndarray, np.ndarray, float]]:
+def riser_supports(inst: ObjectInstance, upside_down: bool = False,
+                   on_side: bool = False) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """The riser blocks under an object: (centre xy, half-sizes xy, top z) in its resting frame (its own frame,
-    or turned by R_UPSIDE_DOWN), bbox bottom at z = -h/2.
+    or turned by R_UPSIDE_DOWN or R_ON_SIDE), relative to the object's centre, which stands h/2 above the riser
+    height (h its own height).
 
     Bottles and mugs stand on a block under the body, the sedan on one under its body (the wheels hang
     free), the hammer on two: under the head and under the last 3 cm of the handle (the rest is free). An
     upside-down mug stands on its rim, on a block about as wide as the body (a narrower one would slip inside).
+    On its side, a mug or bottle lies on two thin rails under its body, along its axis.
     """
     bottom = -0.5 * inst.size[2]
+    if upside_down and on_side:
+        raise InvalidInputError(f"a {inst.object_class} cannot stand upside down and lie on its side at once")
+    if on_side:
+        check_on_side((inst.object_class,))
+        body = [b for b in inst.boxes if b.part == "body"][0]
+        axis = R_ON_SIDE @ np.asarray(body.center)
+        r = float(min(body.half_sizes[0], body.half_sizes[1]))
+        a = RAIL_SPREAD * r
+        # each rail's top meets the body's round wall (radius r about its axis) a below the axis' height
+        top = float(axis[2] - np.sqrt(r * r - a * a))
+        length = 0.9 * float(body.half_sizes[2])
+        return [(np.array([axis[0] + s * a, axis[1]]), np.array([0.004, length]), top) for s in (1.0, -1.0)]
     if upside_down:
         check_upside_down((inst.object_class,))
         body = [b for b in inst.boxes if b.part == "body"][0]
@@ -175,16 +200,35 @@ def check_riser_height(height: float) -> float:
     return h
 
 
-def check_upside_down(classes: Sequence[str]) -> tuple[str, ...]:
-    """The object classes to present upside down, checked: known classes that can stand so."""
-    if isinstance(classes, str):
-        classes = (classes,)
-    out = tuple(classes)
+def _check_classes(classes: Sequence[str], allowed: Sequence[str], how: str) -> tuple[str, ...]:
+    """Known object classes, each one of `allowed` (else: 'a <class> cannot <how>')."""
+    out = (classes,) if isinstance(classes, str) else tuple(classes)
     for c in out:
         check_name("object class", c, OBJECT_CLASSES)
-        if c not in INVERTIBLE:
-            raise InvalidInputError(f"a {c} cannot stand upside down (only {', '.join(INVERTIBLE)})")
+        if c not in allowed:
+            raise InvalidInputError(f"a {c} cannot {how} (only {', '.join(allowed)})")
     return out
+
+
+def check_upside_down(classes: Sequence[str]) -> tuple[str, ...]:
+    """The object classes to present upside down, checked: known classes that can stand so."""
+    return _check_classes(classes, INVERTIBLE, "stand upside down")
+
+
+def check_on_side(classes: Sequence[str]) -> tuple[str, ...]:
+    """The object classes to lay on their side, checked: known classes with a round body to lie on."""
+    return _check_classes(classes, ON_SIDE_CLASSES, "lie on its side on rails")
+
+
+def check_presentation(upside_down: Sequence[str], on_side: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """`upside_down` and `on_side` checked, and no class in both."""
+    down, side = check_upside_down(upside_down), check_on_side(on_side)
+    both = sorted(set(down) & set(side))
+    if both:
+        raise InvalidInputError(f"a {both[0]} cannot stand upside down and lie on its side at once "
+                                f"(upside_down={down}, on_side={side}): leave it out of upside_down, whose "
+                                f"default is {UPSIDE_DOWN}")
+    return down, side
 
 
 class TaskGraspImitation(ManipulationEnv):
@@ -202,6 +246,7 @@ class TaskGraspImitation(ManipulationEnv):
         slots: Sequence[tuple[float, float]] | None = None,
         riser_height: float = RISER_HEIGHT,
         upside_down: Sequence[str] = UPSIDE_DOWN,
+        on_side: Sequence[str] = (),
         control_freq: int = 20,
         horizon: int = 400,
         has_renderer: bool = False,
@@ -214,7 +259,7 @@ class TaskGraspImitation(ManipulationEnv):
             check_name("object class", c, OBJECT_CLASSES)
         self.slots = check_slots(SLOTS if slots is None else slots, len(objects))
         self.riser_height = check_riser_height(riser_height)
-        self.upside_down = check_upside_down(upside_down)
+        self.upside_down, self.on_side = check_presentation(upside_down, on_side)
         if task is not None:
             check_name("task", task, TASKS)
         self.robot_hand = robot_hand
@@ -276,7 +321,8 @@ class TaskGraspImitation(ManipulationEnv):
             ET.SubElement(world, "body", name="demo_anchor", mocap="true", pos=f"{cx} {cy} {z}")
         for i, (inst, (x, y), yaw) in enumerate(zip(self.instances, self.slots, self.yaws)):
             c, sn = np.cos(yaw), np.sin(yaw)
-            for k, (xy, half, top) in enumerate(riser_supports(inst, inst.object_class in self.upside_down)):
+            for k, (xy, half, top) in enumerate(riser_supports(inst, inst.object_class in self.upside_down,
+                                                                    inst.object_class in self.on_side)):
                 height = self.riser_height + top + 0.5 * inst.size[2]
                 cx, cy = x + c * xy[0] - sn * xy[1], y + sn * xy[0] + c * xy[1]
                 ET.SubElement(world, "geom", name=f"riser{i}_{k}", type="box",
@@ -368,8 +414,11 @@ class TaskGraspImitation(ManipulationEnv):
         for obj, (x, y), yaw in zip(self.objects, self.slots, self.yaws):
             inst = obj.instance
             quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
-            if inst.object_class in self.upside_down:  # turned first, then yawed about the world's vertical
-                mujoco.mju_mulQuat(quat, quat.copy(), Q_UPSIDE_DOWN)
+            turn = self.rest_rotation(inst.object_class)
+            if turn is not None:  # turned first, then yawed about the world's vertical
+                q_turn = np.zeros(4)
+                mujoco.mju_mat2Quat(q_turn, np.ascontiguousarray(turn).ravel())
+                mujoco.mju_mulQuat(quat, quat.copy(), q_turn)
             pos = (x, y, TABLE_TOP + self.riser_height + 0.5 * inst.size[2] + 0.001)
             self.sim.data.set_joint_qpos(obj.joints[0], np.r_[pos, quat])
         if self.demo:
@@ -574,8 +623,17 @@ class TaskGraspImitation(ManipulationEnv):
         from taskgrasp_skill.skill import Candidate
 
         return [Candidate(o.name, o.instance, self.body_pose(b), b, self._supports(i, b),
-                          R_UPSIDE_DOWN.copy() if o.instance.object_class in self.upside_down else None)
+                          None if self.rest_rotation(o.instance.object_class) is None
+                          else self.rest_rotation(o.instance.object_class).copy())
                 for i, (o, b) in enumerate(zip(self.objects, self.object_body_ids))]
+
+    def rest_rotation(self, object_class: str) -> np.ndarray | None:
+        """How a class rests on its stand (world-aligned from object, yaw aside): None for upright."""
+        if object_class in self.upside_down:
+            return R_UPSIDE_DOWN
+        if object_class in self.on_side:
+            return R_ON_SIDE
+        return None
 
     def _supports(self, index: int, body: int) -> tuple:
         """The table top and the object's riser blocks as boxes (centre, half-sizes, wxyz quat), object frame."""

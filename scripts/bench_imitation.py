@@ -9,6 +9,12 @@ time of stepping the same env with a constant action for the same number of cont
 and robosuite floor).
 
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
+        [--seed 1000] [--models DIR] [--upside-down [CLASS ...]] [--on-side CLASS ...] [--face-points F ...]
+
+The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
+given: all upright), `--on-side` (the classes lying on their side on rails; they leave the upside-down
+ones) or `--face-points` (the skill's planner aim points along each face, `TaskGraspSkill(face_points=)`)
+say otherwise.
 """
 
 from __future__ import annotations
@@ -22,8 +28,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 
-def _episodes(args: tuple[str, list[int], str | None]) -> list[dict]:
-    robot, seeds, models = args
+def _episodes(args: tuple[str, list[int], str | None, dict, dict]) -> list[dict]:
+    robot, seeds, models, scene, skill_options = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from threadpoolctl import threadpool_limits
 
@@ -37,10 +43,10 @@ def _episodes(args: tuple[str, list[int], str | None]) -> list[dict]:
 
     folder = models or default_models_dir()
     demos = load_demos(folder)
-    skill = TaskGraspSkill(robot, folder, seed=seeds[0])
+    skill = TaskGraspSkill(robot, folder, seed=seeds[0], **skill_options)
     out = []
     for s in seeds:
-        env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=s)
+        env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=s, **scene)
         skill.seed(s)  # per episode: results do not depend on how episodes are shared among workers
         o = run_episode(env, skill, s).to_dict()
         steps = sum(w.steps for w in skill.plan.waypoints) if skill.plan and skill.plan.grasp else 0
@@ -63,8 +69,22 @@ def main() -> None:
     ap.add_argument("--models", default=None)
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--upside-down", nargs="*", default=None, help="classes standing on their rim (none: all upright)")
+    ap.add_argument("--on-side", nargs="+", default=None, help="classes lying on their side on two rails")
+    ap.add_argument("--face-points", nargs="+", type=float, default=None,
+                    help="the skill planner's aim points along each face, as fractions (0: the centre)")
     args = ap.parse_args()
+    from taskgrasp_skill.envs.imitation import UPSIDE_DOWN, check_presentation
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
+    from taskgrasp_skill.planner import check_face_points
+
+    scene, skill_options = {}, {}
+    if args.upside_down is not None or args.on_side:
+        side = tuple(args.on_side or ())
+        down = tuple(c for c in (UPSIDE_DOWN if args.upside_down is None else args.upside_down) if c not in side)
+        scene["upside_down"], scene["on_side"] = check_presentation(down, side)  # refused here, not in a worker
+    if args.face_points is not None:
+        skill_options["face_points"] = check_face_points(args.face_points)
 
     results = {}
     for robot in args.robots:
@@ -72,7 +92,8 @@ def main() -> None:
         parts = [seeds[i::args.workers] for i in range(args.workers)]
         t0 = time.perf_counter()
         with ProcessPoolExecutor(args.workers) as pool:
-            rows = [r for chunk in pool.map(_episodes, [(robot, p, args.models) for p in parts if p]) for r in chunk]
+            rows = [r for chunk in pool.map(_episodes, [(robot, p, args.models, scene, skill_options)
+                                                                  for p in parts if p]) for r in chunk]
         wall = time.perf_counter() - t0
         n = len(rows)
         ep_time = np.mean([r["seconds"]["total"] for r in rows])
@@ -102,8 +123,12 @@ def main() -> None:
             print(f"  {task}: {len(of)} episodes, an affording grasp simulated in {len(avail)}, chosen in "
                   f"{sum(bool(r['chosen_affording']) for r in avail)}, successes {sum(r['success'] for r in of)}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=1, default=float)
+        from taskgrasp_skill.io import atomic_write_text
+
+        for r in results.values():
+            r["options"] = {"scene": {k: list(v) for k, v in scene.items()},
+                            "skill": {k: list(v) for k, v in skill_options.items()}}
+        atomic_write_text(args.json, json.dumps(results, indent=1, default=float))
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, Simula
 from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, features_for
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
 from taskgrasp_skill.kinematics import ArmKinematics, IKResult
-from taskgrasp_skill.planner import GraspHypothesis, plan_grasps, start_distance
+from taskgrasp_skill.planner import GraspHypothesis, check_face_points, plan_grasps, start_distance
 from taskgrasp_skill.train import HandModels, default_models_dir
 from taskgrasp_skill.trials import compute_features, volume_samples
 
@@ -177,8 +177,13 @@ class TaskGraspSkill:
         goal_networks: str = "full",
         decision: str = "bayes",
         check_advance: float | None = None,
+        face_points: tuple[float, ...] = (0.0,),
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
+        # face_points: the planner's aim points along each face (planner.plan_grasps); the face centres alone by
+        # default, as the database's. A mug lying on its side is grasped low only from points towards its base
+        # (with (0, 0.85) the SDH finds an affording dish-washing grasp in 18 of 19 episodes, 8 without)
+        self.face_points = check_face_points(face_points)
         # check_advance caps how far the simulated check's palm advances while the fingers close; None: the
         # whole gap the squeeze waypoint commands. The compliant arm achieves less (the SDH's palm 0-11 mm on
         # hammers and mugs where the check's weld goes 11-28 mm), but a 1 cm cap moved task success by +4 / -5
@@ -340,7 +345,8 @@ class TaskGraspSkill:
         net = nets[max(task_w, key=task_w.get)]  # the most weighted task's: the single-task score
         obj = candidate.instance
         world = GraspWorld(self.hand, obj)
-        plan = plan_grasps(self.hand, obj, n_sphere=48, seed=int(self.rng.integers(1 << 30)))
+        plan = plan_grasps(self.hand, obj, n_sphere=48, seed=int(self.rng.integers(1 << 30)),
+                           face_points=self.face_points)
         weights = np.array([h.weight for h in plan])
         picks = self.rng.choice(len(plan), size=min(self.n_hypotheses, len(plan)), replace=False,
                                 p=weights / weights.sum())

@@ -78,6 +78,9 @@ def test_bad_input_is_refused(tmp_path):
     for bad in (-0.01, 0.2, float("nan"), "1cm", True):
         with pytest.raises(InvalidInputError, match="check_advance"):
             TaskGraspSkill("sdh", MODELS, check_advance=bad)
+    for bad in ((), (1.0,), (-0.2,), (float("nan"),), ("low",), 0.5):
+        with pytest.raises(InvalidInputError, match="face_points"):
+            TaskGraspSkill("sdh", MODELS, face_points=bad)
     skill = TaskGraspSkill("sdh", MODELS)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=3)
     demo = dict(env.demo_observation)
@@ -129,6 +132,23 @@ def test_the_mug_stands_upside_down_by_default_and_upright_on_request():
         env.close()
 
 
+def test_a_mug_laid_on_its_side_rests_on_its_rails():
+    """After reset (physics settled), a mug asked to lie on its side lies level on its rails and stays there."""
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", objects=("mug",), upside_down=(),
+                         on_side=("mug",), seed=5)
+    cand = env.candidates()[0]
+    axis = cand.world_T_object[:3, 2]  # the mug's axis (base to opening)
+    assert abs(axis[2]) < 0.02 and cand.world_T_object[2, 0] > -0.02  # level, the handle not below it
+    np.testing.assert_allclose(cand.rest, env.rest_rotation("mug"))  # the skill's grasp world rests it alike
+    before = cand.world_T_object.copy()
+    for _ in range(20):  # a second of physics: it neither rolls off nor slides along the rails
+        env.step(np.concatenate([env.arm_q(), np.zeros(len(env.finger_q()))]))
+    after = env.candidates()[0].world_T_object
+    assert np.linalg.norm(after[:3, 3] - before[:3, 3]) < 0.003
+    assert np.degrees(np.arccos(np.clip(after[:3, 2] @ before[:3, 2], -1.0, 1.0))) < 2.0
+    env.close()
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"slots": ((0.0, 0.0), (0.0, 0.1), (0.0, 0.3))}, "apart"),
     ({"slots": ((0.0, 0.0), (0.9, 0.0), (0.0, 0.3))}, "on the table"),
@@ -138,6 +158,9 @@ def test_the_mug_stands_upside_down_by_default_and_upright_on_request():
     ({"riser_height": 0.0}, "riser_height"),
     ({"riser_height": float("nan")}, "riser_height"),
     ({"upside_down": ("sedan",)}, "cannot stand upside down"),
+    ({"on_side": ("hammer",)}, "cannot lie on its side"),
+    ({"on_side": ("mug",)}, "cannot stand upside down and lie on its side"),  # the default turns it over
+    ({"on_side": ("teapot",)}, "teapot"),
 ])
 def test_a_bad_layout_is_refused(kwargs, match):
     from taskgrasp_skill.envs.gym import ImitationGymEnv

@@ -86,3 +86,43 @@ def test_a_rest_that_is_no_rotation_is_refused():
         GraspWorld("sdh", obj, rest=np.diag([1.0, 1.0, -1.0]))  # a mirror, not a turn
     with pytest.raises(InvalidInputError, match="cannot stand upside down"):
         riser_supports(make_object("sedan", 4), upside_down=True)
+
+
+@pytest.mark.parametrize("cls", ["mug", "bottle"])
+def test_a_round_body_on_its_side_rests_on_its_rails(cls):
+    """Laid on its side (R_ON_SIDE) on the two rails the scene builds, it lies still; without them it falls."""
+    from taskgrasp_skill.envs.imitation import Q_ON_SIDE, R_ON_SIDE
+
+    obj = make_object(cls, 4)
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, R_ON_SIDE.ravel())
+    np.testing.assert_allclose(np.abs(q), np.abs(Q_ON_SIDE), atol=1e-12)  # the constant is that turn
+    for with_rails in (True, False):
+        supports = []
+        if with_rails:
+            rails = riser_supports(obj, on_side=True)
+            assert len(rails) == 2
+            q_object_from_rest = (Q_ON_SIDE[0], *(-Q_ON_SIDE[1:]))
+            for xy, half, top in rails:
+                centre = R_ON_SIDE.T @ np.array([xy[0], xy[1], top - 0.04])
+                supports.append((centre, (half[0], half[1], 0.04), q_object_from_rest))
+        w = GraspWorld("sdh", obj, supports=supports, rest=R_ON_SIDE)
+        assert abs(w.object_pose()[2, 2]) < 1e-9  # its axis lies level
+        w.model.opt.gravity[:] = (0.0, 0.0, -9.81)
+        mujoco.mj_forward(w.model, w.data)
+        w.step(int(0.5 / w.model.opt.timestep))
+        drop = -w.object_pose()[2, 3]
+        roll = np.degrees(np.arcsin(np.clip(abs(w.object_pose()[2, 2]), 0.0, 1.0)))
+        if with_rails:
+            assert abs(drop) < 0.003 and roll < 2.0, (drop, roll)  # it lies on both rails, still
+        else:
+            assert drop > 0.5
+
+
+def test_only_round_bodies_lie_on_their_side_and_not_upside_down_at_once():
+    from taskgrasp_skill.exceptions import InvalidInputError
+
+    with pytest.raises(InvalidInputError, match="cannot lie on its side"):
+        riser_supports(make_object("hammer", 4), on_side=True)
+    with pytest.raises(InvalidInputError, match="at once"):
+        riser_supports(make_object("mug", 4), upside_down=True, on_side=True)

@@ -105,3 +105,42 @@ def test_approach_skip_finds_the_same_first_contact_as_a_full_scan(hand, cls, mo
         assert (a is None) == (b is None)
         if a is not None:
             np.testing.assert_array_equal(a, b)  # bit for bit: the scan visits the same positions
+
+
+def test_face_points_aim_along_the_height_axis_and_keep_each_faces_weight():
+    """Aim points off a face's centre lie on the face, at +-f of its half-length along the object's height axis,
+    and share the weight the face's centre had alone."""
+    from taskgrasp_skill.exceptions import InvalidInputError
+
+    spec, obj = get_hand("sdh"), make_object("mug", 3)
+    base = plan_grasps(spec, obj, n_sphere=16, seed=2)
+    more = plan_grasps(spec, obj, n_sphere=16, seed=2, face_points=(0.0, 0.5))
+    assert sum(h.weight for h in more) == pytest.approx(1.0)
+
+    def mass_by_approach(plan):
+        out: dict = {}
+        for h in plan:
+            if h.source == "face":
+                key = tuple(np.round(h.approach, 9))
+                out[key] = out.get(key, 0.0) + h.weight
+        return out
+
+    before, after = mass_by_approach(base), mass_by_approach(more)
+    assert before.keys() == after.keys()
+    for key, w in before.items():
+        assert after[key] == pytest.approx(w)  # the faces keep their share of the mass
+    body = [b for b in obj.boxes if b.part == "body"][0]
+    R, half, centre = body.rotation(), np.asarray(body.half_sizes), np.asarray(body.center)
+    up = int(np.argmax(np.abs(R[2, :])))
+    side = [h for h in more if h.source == "face" and np.allclose(h.approach, -R[:, 0])
+            and abs((np.asarray(h.target) - centre) @ R[:, 0] - half[0]) < 1e-9]  # the body's +x face
+    offsets = sorted({round(float((np.asarray(h.target) - centre) @ R[:, up]), 9) for h in side})
+    np.testing.assert_allclose(offsets, [-0.5 * half[up], 0.0, 0.5 * half[up]], atol=1e-9)
+    # the faces across the height axis (the base and the opening's side) keep their centre alone
+    caps = [h for h in more if h.source == "face" and abs(abs(np.asarray(h.approach) @ R[:, up]) - 1.0) < 1e-9]
+    assert {tuple(np.round(h.target, 9)) for h in caps} == {tuple(np.round(h.target, 9))
+                                                            for h in base if h.source == "face"
+                                                            and abs(abs(np.asarray(h.approach) @ R[:, up]) - 1.0) < 1e-9}
+    for bad in ((), (1.0,), (-0.1,), ("x",)):
+        with pytest.raises(InvalidInputError, match="face_points"):
+            plan_grasps(spec, obj, face_points=bad)
