@@ -1,6 +1,7 @@
 """Training the hand-specific task networks from a grasp database (the paper's Algorithm VI.1 + Section IV-B).
 
-For each (hand, task): the per-task balanced dataset (Table I); every continuous feature soft-discretised
+For each (hand, task): the per-task balanced dataset (Table I; a robot hand's negatives half from the
+classes that afford the task, see ROBOT_SAME_CLASS_NEGATIVES); every continuous feature soft-discretised
 (SOM for the multivariate ones, 1-D GMM bins for the scalars) and hardened to states; HITON-MB plus the
 SVM backward wrapper pick the task's features on those states; a `TaskNetwork` over the picked features
 and the binary task variable T is learned (Chow-Liu start, BIC hill climbing, BDeu parameters).
@@ -32,7 +33,7 @@ from taskgrasp_skill.bn import TaskNetwork, Variable
 from taskgrasp_skill.database import balanced_dataset, feature_variables, load_table, table_features
 from taskgrasp_skill.database.schema import row_to_record, task_column
 from taskgrasp_skill.database.storage import hand_dir, read_metadata
-from taskgrasp_skill.exceptions import CorruptFileError, check_name
+from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
 from taskgrasp_skill.features import TASKS
 from taskgrasp_skill.hands import HAND_NAMES
 from taskgrasp_skill.io import atomic_write_text
@@ -42,6 +43,14 @@ HOLDOUT_FRACTION = 0.2
 MANIFEST = "manifest.json"
 DEMOS = "demos.json"
 MAX_DEMOS_PER_TASK = 80
+# The share of a robot hand's negatives drawn from the classes that afford the task (the human hand's are
+# drawn uniformly). BN^H tells tasks apart across objects, BN^R grasps of one object apart: with uniform
+# negatives (for pouring mostly hammers and cars) BIC hill climbing joined T to the SDH's contact centre only
+# through the class, and its pouring network ranked the mug's grasps alike (none chosen in the 21 pouring
+# episodes where an affording grasp was simulated); with half from the mugs and bottles T -> coc. Task
+# success on seeds 1000 / 2000 / 3000-3099: SDH 67 / 55 / 65% -> 71 / 65 / 69%, Armar 73 / 69 / 74% ->
+# 71 / 66 / 71%. The same for BN^H cost goal inference (98% -> 83%).
+ROBOT_SAME_CLASS_NEGATIVES = 0.5
 
 
 # The libraries whose numerics decide a trained model, recorded in the manifest: contact simulation amplifies
@@ -189,12 +198,21 @@ def _exact_tutor(db_dir: str | Path, hand: str, tasks: Sequence[str]):
 
 
 def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] = HAND_NAMES,
-                 tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True) -> dict:
-    """Train every (hand, task) network from the database and write them with a manifest; returns it."""
+                 tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True,
+                 robot_same_class_negatives: float = ROBOT_SAME_CLASS_NEGATIVES) -> dict:
+    """Train every (hand, task) network from the database and write them with a manifest; returns it.
+
+    `robot_same_class_negatives`: the share of each robot-hand task's negatives drawn from the classes that
+    afford the task (`balanced_dataset(same_class_negatives=)`); the human hand's are drawn uniformly.
+    """
     for h in hands:
         check_name("hand", h, HAND_NAMES)
+    share = robot_same_class_negatives
+    if isinstance(share, bool) or not isinstance(share, (int, float, np.floating)) or not 0.0 <= float(share) <= 1.0:
+        raise InvalidInputError(f"robot_same_class_negatives must be a share in [0, 1]; got {share!r}")
     out_dir = Path(out_dir)
-    manifest: dict = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(), "hands": {}}
+    manifest: dict = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(),
+                      "robot_same_class_negatives": float(robot_same_class_negatives), "hands": {}}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
     for hand in hands:
         table = load_table(db_dir, hand, stable_only=True, labelled_only=True)
@@ -206,7 +224,8 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
                  "tasks": {}}
         models, full = HandModels(hand), HandModels(hand)
         for task in tasks:
-            bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample")
+            bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample",
+                                   same_class_negatives=0.0 if hand == "human" else robot_same_class_negatives)
             feats = table_features(bal, hand, task)
             selected = select_task_features(feats, hand, seed=seed)
             models.networks[task] = train_task_network(feats, hand, selected, seed=seed)

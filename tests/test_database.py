@@ -393,6 +393,34 @@ def test_balanced_dataset(db):
     assert data["T"].sum() * 2 == len(data["T"])
 
 
+def test_same_class_negatives_come_from_the_classes_that_afford_the_task(db):
+    """A share of the negatives from the classes that have positives, counted from the rows themselves; 0 is
+    the uniform draw, and a share a pool cannot fill is filled from the other."""
+    _, pos_counts, labelled = _independent_counts(db, "sdh")
+    for task, n_pos in pos_counts.items():
+        if n_pos == 0:
+            continue
+        affording = {r["obcl"] for r in labelled if r["task_" + task]}
+        negatives = [r for r in labelled if not r["task_" + task]]
+        near = {r["grasp_id"] for r in negatives if r["obcl"] in affording}
+        far = {r["grasp_id"] for r in negatives if r["obcl"] not in affording}
+        if len(near) + len(far) < n_pos:
+            continue
+        assert balanced_dataset(db, "sdh", task, seed=4, same_class_negatives=0.0).equals(
+            balanced_dataset(db, "sdh", task, seed=4))
+        for share in (0.5, 1.0):
+            b = balanced_dataset(db, "sdh", task, seed=4, same_class_negatives=share)
+            chosen = [i for i, y in zip(b.column("grasp_id").to_pylist(), b.column("task_" + task).to_pylist())
+                      if not y]
+            assert len(chosen) == n_pos and len(set(chosen)) == n_pos
+            k = sum(i in near for i in chosen)
+            want = max(min(round(share * n_pos), len(near)), n_pos - len(far))
+            assert k == want and all(i in near or i in far for i in chosen), (task, share, k, want)
+    for bad in (-0.1, 1.5, float("nan"), True, "half"):
+        with pytest.raises(InvalidInputError, match="same_class_negatives"):
+            balanced_dataset(db, "sdh", next(iter(pos_counts)), same_class_negatives=bad)
+
+
 def test_balanced_negatives_come_only_from_labelled_grasps(db):
     table = load_table(db, "sdh")
     _, pos_counts, labelled = _independent_counts(db, "sdh")

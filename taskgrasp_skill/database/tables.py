@@ -75,13 +75,18 @@ def _task_mask(table: pa.Table, task: str) -> np.ndarray:
 
 
 def balanced_dataset(source: str | os.PathLike | pa.Table, hand: str, task: str, seed: int = 0,
-                     shortfall: str = "raise") -> pa.Table:
+                     shortfall: str = "raise", same_class_negatives: float = 0.0) -> pa.Table:
     """All stable positives of `task` plus as many seeded negatives from the labelled grasps, by trial.
 
     `shortfall`: when there are fewer negatives than positives, 'raise' (InvalidInputError) or
-    'subsample' the positives (seeded) to the number of negatives.
+    'subsample' the positives (seeded) to the number of negatives. `same_class_negatives`: the share of
+    the negatives drawn from the object classes that have positives of the task (the rest from the
+    others; when either runs short, the other fills in); 0 draws them uniformly from all negatives.
     """
     check_name("shortfall policy", shortfall, SHORTFALLS)
+    if isinstance(same_class_negatives, bool) or not isinstance(same_class_negatives, (int, float, np.floating)) \
+            or not 0.0 <= float(same_class_negatives) <= 1.0:
+        raise InvalidInputError(f"same_class_negatives must be a share in [0, 1]; got {same_class_negatives!r}")
     table = _stable(source, hand)
     check_name("task", task, _tasks_of(table))
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
@@ -99,7 +104,17 @@ def balanced_dataset(source: str | os.PathLike | pa.Table, hand: str, task: str,
             raise InvalidInputError(f"{hand}/{task}: {pos.size} positives but only {neg.size} labelled negatives; "
                                     f"pass shortfall='subsample' to use {neg.size} of each")
         pos = np.sort(rng.choice(pos, size=neg.size, replace=False))
-    chosen = rng.choice(neg, size=pos.size, replace=False)
+    if same_class_negatives == 0.0:
+        chosen = rng.choice(neg, size=pos.size, replace=False)
+    else:
+        # a robot chooses among grasps of one object: negatives of the classes that afford the task teach
+        # its network what separates a good grasp of a mug from a bad one, not only a mug from a hammer
+        cls = np.asarray(table.column("obcl").to_pylist())
+        same = np.isin(cls[neg], np.unique(cls[pos]))
+        near, far = neg[same], neg[~same]
+        k = max(min(int(round(same_class_negatives * pos.size)), near.size), pos.size - far.size)
+        chosen = np.concatenate([rng.choice(near, size=k, replace=False),
+                                 rng.choice(far, size=pos.size - k, replace=False)])
     return table.take(np.sort(np.concatenate([pos, chosen])))
 
 
