@@ -623,16 +623,15 @@ class TaskGraspImitation(ManipulationEnv):
         from taskgrasp_skill.skill import Candidate
 
         return [Candidate(o.name, o.instance, self.body_pose(b), b, self._supports(i, b),
-                          None if self.rest_rotation(o.instance.object_class) is None
-                          else self.rest_rotation(o.instance.object_class).copy())
+                          self.rest_rotation(o.instance.object_class))
                 for i, (o, b) in enumerate(zip(self.objects, self.object_body_ids))]
 
     def rest_rotation(self, object_class: str) -> np.ndarray | None:
-        """How a class rests on its stand (world-aligned from object, yaw aside): None for upright."""
+        """How a class rests on its stand (world-aligned from object, yaw aside; a copy): None for upright."""
         if object_class in self.upside_down:
-            return R_UPSIDE_DOWN
+            return R_UPSIDE_DOWN.copy()
         if object_class in self.on_side:
-            return R_ON_SIDE
+            return R_ON_SIDE.copy()
         return None
 
     def _supports(self, index: int, body: int) -> tuple:

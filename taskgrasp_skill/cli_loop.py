@@ -13,8 +13,9 @@ def _train(args: argparse.Namespace) -> int:
     from taskgrasp_skill.train import train_models
 
     hands = ("human", "armar", "sdh") if "all" in args.hand else tuple(args.hand)
-    manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet,
-                            robot_same_class_negatives=args.robot_same_class_negatives)
+    share = args.robot_same_class_negatives
+    share = {} if share is None else {"robot_same_class_negatives": share}
+    manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, **share)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
         print(f"{hand}: {entry['n_train']} training grasps; selected features -> {picked}")
@@ -73,7 +74,6 @@ def _imitate(args: argparse.Namespace) -> int:
 def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     """Add `train` and `imitate` to the subcommand parser."""
     from taskgrasp_skill.features import TASKS
-    from taskgrasp_skill.train import ROBOT_SAME_CLASS_NEGATIVES
 
     p = sub.add_parser("train", help="learn every (hand, task) Bayesian network from a grasp database",
                        description="Algorithm VI.1 per hand and task: balanced set, soft discretisation, HITON "
@@ -84,9 +84,10 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hand", nargs="+", default=["all"], choices=("human", "armar", "sdh", "all"),
                    help="hands to train (default: all)")
     p.add_argument("--seed", type=int, default=0, help="seed of splits, discretisers and selection (default: 0)")
-    p.add_argument("--robot-same-class-negatives", type=float, default=ROBOT_SAME_CLASS_NEGATIVES, metavar="SHARE",
+    # the default stays train.ROBOT_SAME_CLASS_NEGATIVES: not imported here, so building the parser stays light
+    p.add_argument("--robot-same-class-negatives", type=float, default=None, metavar="SHARE",
                    help="share of a robot hand's negatives drawn from the classes that afford the task "
-                        f"(default: {ROBOT_SAME_CLASS_NEGATIVES}; the human hand's are drawn uniformly)")
+                        "(default: half; the human hand's are drawn uniformly)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 
