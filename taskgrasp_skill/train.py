@@ -33,11 +33,12 @@ from taskgrasp_skill.bn import TaskNetwork, Variable
 from taskgrasp_skill.database import balanced_dataset, feature_variables, load_table, table_features
 from taskgrasp_skill.database.schema import row_to_record, task_column
 from taskgrasp_skill.database.storage import hand_dir, read_metadata
-from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
+from taskgrasp_skill.exceptions import CorruptFileError, check_name
 from taskgrasp_skill.features import TASKS
 from taskgrasp_skill.hands import HAND_NAMES
 from taskgrasp_skill.io import atomic_write_text
 from taskgrasp_skill.selection import select_features
+from taskgrasp_skill.validation import check_share
 
 HOLDOUT_FRACTION = 0.2
 MANIFEST = "manifest.json"
@@ -207,12 +208,10 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
     """
     for h in hands:
         check_name("hand", h, HAND_NAMES)
-    share = robot_same_class_negatives
-    if isinstance(share, bool) or not isinstance(share, (int, float, np.floating)) or not 0.0 <= float(share) <= 1.0:
-        raise InvalidInputError(f"robot_same_class_negatives must be a share in [0, 1]; got {share!r}")
+    robot_same_class_negatives = check_share(robot_same_class_negatives, "robot_same_class_negatives")
     out_dir = Path(out_dir)
     manifest: dict = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(),
-                      "robot_same_class_negatives": float(robot_same_class_negatives), "hands": {}}
+                      "robot_same_class_negatives": robot_same_class_negatives, "hands": {}}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
     for hand in hands:
         table = load_table(db_dir, hand, stable_only=True, labelled_only=True)

@@ -38,3 +38,11 @@ def check_probabilities(p: np.ndarray, name: str = "probabilities") -> np.ndarra
     if not np.allclose(sums, 1.0, atol=1e-6):
         raise InvalidInputError(f"{name} rows must sum to 1; got sums in [{sums.min():.6g}, {sums.max():.6g}]")
     return p
+
+
+def check_share(value: object, name: str) -> float:
+    """`value` as a float share in [0, 1], or an InvalidInputError naming `name`."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not 0.0 <= float(value) <= 1.0:
+        raise InvalidInputError(f"{name} must be a share in [0, 1]; got {value!r}")
+    return float(value)

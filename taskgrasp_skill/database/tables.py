@@ -18,6 +18,7 @@ import pyarrow.compute as pc
 from taskgrasp_skill.exceptions import InvalidInputError, check_name
 from taskgrasp_skill.hands import HAND_NAMES
 from taskgrasp_skill.trials import STATUSES
+from taskgrasp_skill.validation import check_share
 from taskgrasp_skill.database.schema import TASK_PREFIX, task_column
 from taskgrasp_skill.database.storage import database_hands, load_table
 
@@ -84,9 +85,7 @@ def balanced_dataset(source: str | os.PathLike | pa.Table, hand: str, task: str,
     others; when either runs short, the other fills in); 0 draws them uniformly from all negatives.
     """
     check_name("shortfall policy", shortfall, SHORTFALLS)
-    if isinstance(same_class_negatives, bool) or not isinstance(same_class_negatives, (int, float, np.floating)) \
-            or not 0.0 <= float(same_class_negatives) <= 1.0:
-        raise InvalidInputError(f"same_class_negatives must be a share in [0, 1]; got {same_class_negatives!r}")
+    same_class_negatives = check_share(same_class_negatives, "same_class_negatives")
     table = _stable(source, hand)
     check_name("task", task, _tasks_of(table))
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
