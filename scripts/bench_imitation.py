@@ -10,11 +10,13 @@ and robosuite floor).
 
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
         [--seed 1000] [--models DIR] [--upside-down [CLASS ...]] [--on-side CLASS ...] [--face-points F ...]
+        [--check-advance M]
 
 The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
 given: all upright), `--on-side` (the classes lying on their side on rails; they leave the upside-down
-ones) or `--face-points` (the skill's planner aim points along each face, `TaskGraspSkill(face_points=)`)
-say otherwise.
+ones), `--face-points` (the skill's planner aim points along each face, `TaskGraspSkill(face_points=)`) or
+`--check-advance` (how far the simulated check's palm may advance while the fingers close, in metres,
+`TaskGraspSkill(check_advance=)`) say otherwise.
 """
 
 from __future__ import annotations
@@ -73,10 +75,13 @@ def main() -> None:
     ap.add_argument("--on-side", nargs="+", default=None, help="classes lying on their side on two rails")
     ap.add_argument("--face-points", nargs="+", type=float, default=None,
                     help="the skill planner's aim points along each face, as fractions (0: the centre)")
+    ap.add_argument("--check-advance", type=float, default=None,
+                    help="metres the simulated check's palm may advance while the fingers close (default: no cap)")
     args = ap.parse_args()
     from taskgrasp_skill.envs.imitation import UPSIDE_DOWN, check_presentation
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
     from taskgrasp_skill.planner import check_face_points
+    from taskgrasp_skill.skill import check_check_advance
 
     scene, skill_options = {}, {}
     if args.upside_down is not None or args.on_side:
@@ -85,6 +90,8 @@ def main() -> None:
         scene["upside_down"], scene["on_side"] = check_presentation(down, side)  # refused here, not in a worker
     if args.face_points is not None:
         skill_options["face_points"] = check_face_points(args.face_points)
+    if args.check_advance is not None:
+        skill_options["check_advance"] = check_check_advance(args.check_advance)
 
     results = {}
     for robot in args.robots:
@@ -127,7 +134,8 @@ def main() -> None:
 
         for r in results.values():
             r["options"] = {"scene": {k: list(v) for k, v in scene.items()},
-                            "skill": {k: list(v) for k, v in skill_options.items()}}
+                            "skill": {k: v if isinstance(v, float) else list(v)
+                                      for k, v in skill_options.items()}}
         atomic_write_text(args.json, json.dumps(results, indent=1, default=float))
 
 

@@ -11,10 +11,16 @@ the check closed the hand round a different grasp than the arm does. Like the av
 is the judge's view (the tutor's rules), for work on the check and the execution; the skill never sees it.
 
     python scripts/probe_execution.py --robot sdh [--seed 1000] [--episodes 10] [--seeds S ...]
-        [--tasks dish_washing] [--max-grasps 8] [--check-advance M] [--workers 2] [--json FILE]
+        [--tasks dish_washing] [--max-grasps 8] [--affording-only] [--check-advance M] [--workers 2] [--json FILE]
 
 `--seeds` lists the episodes' seeds explicitly (instead of `--episodes` from `--seed`); `--check-advance`
 sets how far the check's palm may advance while the fingers close (the skill's `check_advance`).
+Per true task it prints the episodes, the skill's own successes, the episodes in which an executed grasp
+succeeded, and those in which either did. With `--max-grasps` at least the number of simulated grasps
+(40), every grasp that held in the check is executed, and the last column is the ceiling of a perfect
+choice among the grasps the skill simulated: its hypothesis draw, check and execution as they are.
+`--affording-only` executes only the grasps that afford the true task as simulated (faster; a lower bound
+on that ceiling, as the check and the robot judge some grasps differently).
 """
 
 from __future__ import annotations
@@ -81,21 +87,29 @@ def _episode(robot: str, seed: int, check_advance: float | None = None, base=Non
     return out, seen["plan"], seen.get("lock")
 
 
-def _probe(args: tuple[str, int, list[str] | None, int, float | None]) -> list[dict]:
-    robot, seed, tasks, max_grasps, check_advance = args
+def _probe(args: tuple[str, int, list[str] | None, int, float | None, bool]) -> tuple[dict | None, list[dict]]:
+    """One episode: its summary (None if its task is not probed) and a row per grasp executed."""
+    robot, seed, tasks, max_grasps, check_advance, affording_only = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from taskgrasp_skill.envs.transforms import invert
     from taskgrasp_skill.loop import affording_grasps
 
     out, base, _ = _episode(robot, seed, check_advance)
+    if tasks and out.true_task not in tasks:
+        return None, []
     stable = [g for g in base.grasps if g.simulated is not None and g.stable]
-    if (tasks and out.true_task not in tasks) or not stable:
-        return []
     cand = base.object.candidate
     h = float(cand.instance.size[2])
-    affording = {id(g) for g in affording_grasps(robot, cand, stable, out.true_task)}
+    affording = {id(g) for g in affording_grasps(robot, cand, stable, out.true_task)} if stable else set()
+    episode = {"seed": seed, "task": out.true_task, "skill_success": out.success, "stable": len(stable),
+               "affording": len(affording), "executed": 0, "any_success": False}
     rows = []
-    for k, g in enumerate(stable[:max_grasps]):
+    for k, g in enumerate(stable):
+        if episode["executed"] >= max_grasps:
+            break
+        if affording_only and id(g) not in affording:
+            continue
+        episode["executed"] += 1
         o, _, robot_advance = _episode(robot, seed, check_advance, base, g)
         check_advance_done = float(invert(g.object_T_palm)[2, 3] - invert(g.simulated.object_T_palm)[2, 3])
         rows.append({
@@ -106,7 +120,8 @@ def _probe(args: tuple[str, int, list[str] | None, int, float | None]) -> list[d
             "advance_commanded": float(g.advance), "advance_check": check_advance_done,
             "advance_robot": robot_advance,
         })
-    return rows
+        episode["any_success"] |= bool(o.success)
+    return episode, rows
 
 
 def main() -> None:
@@ -117,6 +132,8 @@ def main() -> None:
     ap.add_argument("--seeds", nargs="+", type=int, default=None, help="these seeds instead of --seed/--episodes")
     ap.add_argument("--tasks", nargs="+", default=None, help="probe only episodes whose true task is one of these")
     ap.add_argument("--max-grasps", type=int, default=8, help="grasps that held in the check executed per episode")
+    ap.add_argument("--affording-only", action="store_true",
+                    help="execute only the grasps affording the true task as simulated (the choice's ceiling)")
     ap.add_argument("--check-advance", type=float, default=None, help="metres (default: the skill's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
@@ -127,10 +144,14 @@ def main() -> None:
 
     seeds = args.seeds or list(range(args.seed, args.seed + args.episodes))
     rows: list[dict] = []
+    episodes: list[dict] = []
     with ProcessPoolExecutor(args.workers) as pool:
-        jobs = pool.map(_probe, [(args.robot, s, args.tasks, args.max_grasps, args.check_advance) for s in seeds])
-        for chunk in tqdm(jobs, total=len(seeds), desc=f"execute {args.robot}"):
+        jobs = pool.map(_probe, [(args.robot, s, args.tasks, args.max_grasps, args.check_advance,
+                                  args.affording_only) for s in seeds])
+        for episode, chunk in tqdm(jobs, total=len(seeds), desc=f"execute {args.robot}"):
             rows += chunk
+            if episode is not None:
+                episodes.append(episode)
     print(f"{'seed':>5} {'task':<13} {'object':<7} {'k':>2} {'check':>6} {'robot':>6} {'coc z/h':>7} "
           f"{'advance: commanded':>18} {'check':>6} {'robot':>6}  reason")
     for r in rows:
@@ -149,8 +170,15 @@ def main() -> None:
         if adv:
             c, r_ = np.array(adv).T
             print(f"palm advance while closing, median: check {1000 * np.median(c):.0f} mm, robot {1000 * np.median(r_):.0f} mm")
+    if episodes:
+        print("\nper task: episodes, the skill's successes, episodes in which an executed grasp succeeded, either")
+        for task in sorted({e["task"] for e in episodes}) + [None]:
+            es = [e for e in episodes if task is None or e["task"] == task]
+            print(f"  {task or 'all':<13} {len(es):>4} {sum(e['skill_success'] for e in es):>4} "
+                  f"{sum(e['any_success'] for e in es):>4} {sum(e['any_success'] or e['skill_success'] for e in es):>4}")
     if args.json:
         atomic_write_text(args.json, json.dumps({"robot": args.robot, "check_advance": args.check_advance,
+                                                 "affording_only": args.affording_only, "episodes": episodes,
                                                  "grasps": rows}, indent=1))
 
 

@@ -163,6 +163,15 @@ class Plan:
     waypoints: list[Waypoint] = field(default_factory=list)
 
 
+def check_check_advance(check_advance: float | None) -> float | None:
+    """The simulated check's advance cap as a float in metres (None: no cap); a typed error otherwise."""
+    if check_advance is not None and (
+            isinstance(check_advance, bool) or not isinstance(check_advance, (int, float, np.integer, np.floating))
+            or not 0.0 <= float(check_advance) <= 0.05):
+        raise InvalidInputError(f"check_advance must be None or a distance of 0-0.05 m; got {check_advance!r}")
+    return None if check_advance is None else float(check_advance)
+
+
 class TaskGraspSkill:
     """The skill: BN^H (human) for the goal, BN^R (robot hand) for object and grasp, IK for the arm."""
 
@@ -188,11 +197,7 @@ class TaskGraspSkill:
         # whole gap the squeeze waypoint commands. The compliant arm achieves less (the SDH's palm 0-11 mm on
         # hammers and mugs where the check's weld goes 11-28 mm), but a 1 cm cap moved task success by +4 / -5
         # episodes (SDH / Armar) over seeds 1000-1099, 2000-2099 and 3000-3099 (docs/loop_findings.md)
-        if check_advance is not None and (
-                isinstance(check_advance, bool) or not isinstance(check_advance, (int, float, np.integer, np.floating))
-                or not 0.0 <= float(check_advance) <= 0.05):
-            raise InvalidInputError(f"check_advance must be None or a distance of 0-0.05 m; got {check_advance!r}")
-        self.check_advance = None if check_advance is None else float(check_advance)
+        self.check_advance = check_check_advance(check_advance)
         # BN^H over every feature by default: the HITON-selected networks (Fig. 8) may drop features that
         # separate tasks only jointly (pouring vs dish washing: the contact centre's height for the
         # object's size); on the held-out demonstrations the full networks were at least as accurate
