@@ -133,7 +133,7 @@ def main() -> None:
     ap.add_argument("--tasks", nargs="+", default=None, help="probe only episodes whose true task is one of these")
     ap.add_argument("--max-grasps", type=int, default=8, help="grasps that held in the check executed per episode")
     ap.add_argument("--affording-only", action="store_true",
-                    help="execute only the grasps affording the true task as simulated (the choice's ceiling)")
+                    help="execute only the grasps affording the true task as simulated (a lower bound on the ceiling)")
     ap.add_argument("--check-advance", type=float, default=None, help="metres (default: the skill's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
