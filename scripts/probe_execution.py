@@ -141,7 +141,9 @@ def main() -> None:
     from tqdm import tqdm
 
     from taskgrasp_skill.io import atomic_write_text
+    from taskgrasp_skill.skill import check_check_advance
 
+    args.check_advance = check_check_advance(args.check_advance)  # refused here, not in a worker
     seeds = args.seeds or list(range(args.seed, args.seed + args.episodes))
     rows: list[dict] = []
     episodes: list[dict] = []
