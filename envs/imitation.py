@@ -20,8 +20,10 @@ onto them).
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import mujoco
@@ -657,20 +659,78 @@ class TaskGraspImitation(ManipulationEnv):
         """The robot hand's independent finger joint angles."""
         return self.sim.data._data.qpos[self.robot_finger_qadr].copy()
 
-    def configuration_collides(self, q_arm: np.ndarray, q_fingers: np.ndarray, ignore_body: int = -1) -> bool:
-        """Whether the robot at (q_arm, q_fingers) would touch the table, any object (but `ignore_body`) or its own arm."""
+    def _set_robot_qpos(self, q_arm: np.ndarray, q_fingers: np.ndarray) -> None:
+        """Write the arm's and the hand's joint angles (independent finger joints, couplings applied) into qpos."""
         m, d = self.sim.model._model, self.sim.data._data
-        saved = d.qpos.copy()
         hand = get_hand(self.robot_hand)
         full = dict(zip(hand.joint_names, hand.full_q(np.clip(q_fingers, hand.lower, hand.upper))))
         d.qpos[self.arm_qadr] = q_arm
         for j in hand.joint_names:
             d.qpos[m.jnt_qposadr[m.joint(f"gripper0_right_{j}").id]] = full[j]
+
+    def configuration_collides(self, q_arm: np.ndarray, q_fingers: np.ndarray, ignore_body: int = -1) -> bool:
+        """Whether the robot at (q_arm, q_fingers) would touch the table, any object (but `ignore_body`) or its own arm."""
+        m, d = self.sim.model._model, self.sim.data._data
+        saved = d.qpos.copy()
+        self._set_robot_qpos(q_arm, q_fingers)
         try:
             return self.robot_collides(exclude_body=ignore_body if ignore_body >= 0 else None)
         finally:
             d.qpos[:] = saved
             mujoco.mj_forward(m, d)
+
+    def robot_fingertips(self) -> np.ndarray:
+        """World positions of the robot hand's fingertip sites (n_fingers, 3), in the hand's fingertip order."""
+        m, d = self.sim.model._model, self.sim.data._data
+        return np.array([d.site_xpos[m.site(f"gripper0_right_{t.name}").id] for t in get_hand(self.robot_hand).fingertips])
+
+    # ---- rehearsal (taskgrasp_skill.skill.RehearsalWorld) ------------------------------------------
+    @contextmanager
+    def rehearsal(self) -> Iterator["TaskGraspImitation"]:
+        """Inside, the robot may be placed and stepped (`place_robot`, `rehearse_step`); on exit the physics
+        state is restored exactly (mj_getState / mj_setState), so the episode goes on as if nothing ran.
+
+        robosuite's controllers cache the robot's state between steps (joint positions, goals, torques), so
+        their plain attributes are restored too; the step counter, clock and observables are left alone.
+        The rehearsal is invisible to an agent stepping the env: the episode goes on bit for bit as without.
+        """
+        m, d = self.sim.model._model, self.sim.data._data
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, state, spec)
+        holders = [h for r in self.robots
+                   for h in (r.composite_controller, *r.part_controllers.values(), *r.gripper.values())]
+        cached = [{k: copy.deepcopy(v) for k, v in vars(h).items()
+                   if v is None or isinstance(v, (np.ndarray, float, int, bool, np.number))} for h in holders]
+        try:
+            yield self
+        finally:
+            mujoco.mj_setState(m, d, state, spec)
+            mujoco.mj_forward(m, d)
+            for h, attrs in zip(holders, cached):
+                vars(h).update(attrs)
+
+    def place_robot(self, q_arm: np.ndarray, q_fingers: np.ndarray) -> None:
+        """Put the robot at rest at (q_arm, q_fingers) (inside `rehearsal` only: it teleports the robot)."""
+        m, d = self.sim.model._model, self.sim.data._data
+        self._set_robot_qpos(q_arm, q_fingers)
+        robot_dofs = [m.jnt_dofadr[j] for j in range(m.njnt)
+                      if m.joint(j).name.startswith(("robot0_", "gripper0_"))]
+        d.qvel[robot_dofs] = 0.0
+        mujoco.mj_forward(m, d)
+
+    def rehearse_step(self, action: np.ndarray) -> None:
+        """One control period of the physics under `action`, as `step` runs it, without observations or counters."""
+        for i in range(int(self.control_timestep / self.model_timestep)):  # robosuite's MujocoEnv.step, physics only
+            if self.lite_physics:
+                self.sim.step1()
+            else:
+                self.sim.forward()
+            self._pre_action(action, i == 0)
+            if self.lite_physics:
+                self.sim.step2()
+            else:
+                self.sim.step()
 
     def reward(self, action=None):
         """Sparse: 1 once an object is lifted 5 cm off the table in the robot's hand."""

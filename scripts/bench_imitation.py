@@ -10,13 +10,14 @@ and robosuite floor).
 
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
         [--seed 1000] [--models DIR] [--upside-down [CLASS ...]] [--on-side CLASS ...] [--face-points F ...]
-        [--check-advance M]
+        [--check-advance M] [--rehearse K]
 
 The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
 given: all upright), `--on-side` (the classes lying on their side on rails; they leave the upside-down
 ones), `--face-points` (the skill's planner aim points along each face, `TaskGraspSkill(face_points=)`) or
 `--check-advance` (how far the simulated check's palm may advance while the fingers close, in metres,
-`TaskGraspSkill(check_advance=)`) say otherwise.
+`TaskGraspSkill(check_advance=)`) or `--rehearse` (how many grasps the skill tries with the robot before
+choosing, `TaskGraspSkill(rehearse=)`; 0 chooses on the simulated check alone) say otherwise.
 """
 
 from __future__ import annotations
@@ -77,11 +78,13 @@ def main() -> None:
                     help="the skill planner's aim points along each face, as fractions (0: the centre)")
     ap.add_argument("--check-advance", type=float, default=None,
                     help="metres the simulated check's palm may advance while the fingers close (default: no cap)")
+    ap.add_argument("--rehearse", type=int, default=None,
+                    help="grasps tried with the robot before the choice (default: the skill's; 0: none)")
     args = ap.parse_args()
     from taskgrasp_skill.envs.imitation import UPSIDE_DOWN, check_presentation
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
     from taskgrasp_skill.planner import check_face_points
-    from taskgrasp_skill.skill import check_check_advance
+    from taskgrasp_skill.skill import check_check_advance, check_rehearse
 
     scene, skill_options = {}, {}
     if args.upside_down is not None or args.on_side:
@@ -92,6 +95,8 @@ def main() -> None:
         skill_options["face_points"] = check_face_points(args.face_points)
     if args.check_advance is not None:
         skill_options["check_advance"] = check_check_advance(args.check_advance)
+    if args.rehearse is not None:
+        skill_options["rehearse"] = check_rehearse(args.rehearse)
 
     results = {}
     for robot in args.robots:
@@ -134,7 +139,7 @@ def main() -> None:
 
         for r in results.values():
             r["options"] = {"scene": {k: list(v) for k, v in scene.items()},
-                            "skill": {k: v if isinstance(v, float) else list(v)
+                            "skill": {k: v if isinstance(v, (int, float)) else list(v)
                                       for k, v in skill_options.items()}}
         atomic_write_text(args.json, json.dumps(results, indent=1, default=float))
 

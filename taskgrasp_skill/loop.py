@@ -16,12 +16,12 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from taskgrasp_skill.envs.transforms import invert, transform_points
 from taskgrasp_skill.hands import get_hand
-from taskgrasp_skill.trials import GraspRecord, compute_features, volume_samples
+from taskgrasp_skill.skill import LIFT_HELD, observe_grasp
+from taskgrasp_skill.trials import GraspRecord, volume_samples
 from taskgrasp_skill.tutor import AFFORDING_CLASSES, Tutor
 
-LIFT_SUCCESS = 0.05  # metres the object must rise with the hand
+LIFT_SUCCESS = LIFT_HELD  # metres the object must rise with the hand
 
 
 @dataclass
@@ -52,6 +52,8 @@ class EpisodeOutcome:
     # whether the executed grasp, as the skill simulated it, held and affords the true task by the tutor
     # (None: no grasp executed); True with success False means the execution departed from the simulation
     chosen_affording: bool | None = None
+    # whether the executed grasp held when the skill rehearsed it with the robot (None: not rehearsed)
+    rehearsed_held: bool | None = None
 
     def to_dict(self) -> dict:
         """Plain-data form."""
@@ -70,19 +72,11 @@ def _record(hand, candidate, grasp, contacts, object_T_palm, fingertips, feature
 def judge_grasp(env, candidate, plan) -> tuple[bool, str]:
     """Whether the robot's grasp, as it stands in the physics now, affords the true task (tutor rules, no noise)."""
     hand = get_hand(env.robot_hand)
-    body = candidate.body
-    contacts = env.contacts_with(body, env.hand_geoms)
-    if not contacts:
-        return False, "no contact"
-    obj_T_world = invert(env.body_pose(body))
-    m, d = env.sim.model._model, env.sim.data._data
-    tips = np.array([d.site_xpos[m.site(f"gripper0_right_{t.name}").id] for t in hand.fingertips])
     g = plan.grasp
-    object_T_palm = obj_T_world @ env.robot_palm_pose()
-    features = compute_features(candidate.instance, hand, contacts, object_T_palm, g.object_T_palm,
-                                env.finger_q(), volume_samples(candidate.instance))
-    rec = _record(hand, candidate, g, contacts, object_T_palm,
-                  transform_points(obj_T_world, tips), features)
+    seen = observe_grasp(env, hand, candidate, g.object_T_palm, volume_samples(candidate.instance))
+    if seen is None:
+        return False, "no contact"
+    rec = _record(hand, candidate, g, seen.contacts, seen.object_T_palm, seen.fingertips, seen.features)
     tutor = Tutor(noise=None)
     task = env.demo.task
     ok = bool(tutor(rec)[task])
@@ -167,6 +161,12 @@ def execute_plan(env, skill, episode: int = 0, recorder=None, noise: float = 0.0
                                    step=step0)
         recorder.log_text("log", f"inferred {goal.task} (p={goal.probabilities[goal.task]:.2f}); "
                                  f"object {choice.candidate.name} (p={choice.probabilities[choice.index]:.2f})")
+        tried = [g for g in plan.grasps if g.rehearsed is not None]
+        if tried:
+            recorder.log_text("log", "rehearsed with the robot: " + ", ".join(
+                f"{'chosen ' if g is plan.grasp else ''}{g.hypothesis.preshape} "
+                + (f"held, affordance {g.rehearsed.affordance:.2f} (check {g.affordance:.2f})" if g.rehearsed.held
+                   else "dropped") for g in tried))
     cand = choice.candidate
     z0 = env.body_pose(cand.body)[2, 3]
     held, lifted, satisfied, reason = False, 0.0, False, ""
@@ -207,6 +207,7 @@ def execute_plan(env, skill, episode: int = 0, recorder=None, noise: float = 0.0
         seconds={"plan": t_plan - t_reset, "execute": t_end - t_plan, "total": t_end - t_reset},
         affording_simulated=affording_simulated(env.robot_hand, cand, plan, env.demo.task),
         chosen_affording=chosen_affording(env.robot_hand, cand, plan, env.demo.task),
+        rehearsed_held=None if plan.grasp is None or plan.grasp.rehearsed is None else plan.grasp.rehearsed.held,
     )
     if recorder is not None:
         recorder.log_text("outcome", _summary(out), level="INFO" if out.success else "WARN")

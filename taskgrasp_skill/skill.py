@@ -14,12 +14,18 @@ method takes a task name or such a distribution.
 
 The skill talks to its world through a small interface (`SkillWorld`: the candidate objects and their
 poses, the arm's configuration and base pose, a collision query, the control period), which
-`envs.imitation.TaskGraspImitation` implements; any other environment can implement it too.
+`envs.imitation.TaskGraspImitation` implements; any other environment can implement it too. A world that
+also lets the skill try a motion and undo it (`RehearsalWorld`: `rehearsal()`, `place_robot`,
+`rehearse_step`, and the robot's contacts and palm) gets the rehearsal: before committing, the skill runs
+the close, lift and hold of its best few simulated grasps with the robot itself and chooses on what the
+robot did (`TaskGraspSkill(rehearse=)`, `choose_by_rehearsal`). On a real robot that world is its
+simulated twin.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
@@ -40,6 +46,11 @@ from taskgrasp_skill.trials import compute_features, volume_samples
 OBJECT_FEATURES = ("obcl", "size", "conv", "ecce")
 PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
+LIFT_HELD = 0.05  # metres the object must rise with the hand for a grasp to count as held (the loop's too)
+# Grasps tried with the robot itself before the choice (`TaskGraspSkill(rehearse=)`): the check's choice and
+# its runners-up. Each costs ~0.5 s (4.3 s of physics from the pregrasp pose to the end of the hold); 8 did
+# no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%).
+REHEARSE = 4
 AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
@@ -92,6 +103,26 @@ class SkillWorld(Protocol):
     def configuration_collides(self, q_arm: np.ndarray, q_fingers: np.ndarray, ignore_body: int = -1) -> bool: ...
 
 
+class RehearsalWorld(SkillWorld, Protocol):
+    """A world in which the skill can try a grasp with the robot itself before executing it (optional)."""
+
+    hand_geoms: np.ndarray
+
+    def rehearsal(self) -> AbstractContextManager: ...
+
+    def place_robot(self, q_arm: np.ndarray, q_fingers: np.ndarray) -> None: ...
+
+    def rehearse_step(self, action: np.ndarray) -> None: ...
+
+    def body_pose(self, body: int) -> np.ndarray: ...
+
+    def robot_palm_pose(self) -> np.ndarray: ...
+
+    def robot_fingertips(self) -> np.ndarray: ...
+
+    def contacts_with(self, body: int, geoms: np.ndarray) -> list[Contact]: ...
+
+
 @dataclass
 class GoalEstimate:
     """p(task | demonstration) over the tasks, the most likely task, and each network's p(T = 1 | e)."""
@@ -120,6 +151,27 @@ class SimulatedGrasp:
 
 
 @dataclass
+class ObservedGrasp:
+    """The robot hand on an object as it stands in a world (object frame), with the grasp's Fig. 9 features."""
+
+    contacts: list[Contact]
+    object_T_palm: np.ndarray
+    fingertips: np.ndarray  # (n_fingers, 3), the hand's fingertip order
+    features: dict
+
+
+@dataclass
+class Rehearsal:
+    """A grasp tried with the robot in the world's own physics, then undone: what executing it would do."""
+
+    held: bool  # lifted LIFT_HELD or more, still touching the hand
+    lifted: float
+    affordance: float = -1.0  # p(T = 1 | o, a, c) on the rehearsed grasp's features (-1: not held)
+    full_log_score: float = -np.inf
+    grasp: ObservedGrasp | None = None
+
+
+@dataclass
 class GraspChoice:
     """A ranked grasp hypothesis on the chosen object, with its feasibility on the robot."""
 
@@ -140,6 +192,7 @@ class GraspChoice:
     features: dict | None = None  # the simulated grasp's Fig. 9 features
     task_log_scores: dict | None = None  # log p(o, a, T_t = 1) per task when serving a goal distribution
     simulated: SimulatedGrasp | None = None  # where the simulated close settled (what the features describe)
+    rehearsed: Rehearsal | None = None  # the grasp tried with the robot before the choice (None: not tried)
 
 
 @dataclass
@@ -163,6 +216,35 @@ class Plan:
     waypoints: list[Waypoint] = field(default_factory=list)
 
 
+def observe_grasp(world: RehearsalWorld, hand, candidate: Candidate, object_T_palm_planned: np.ndarray,
+                  samples: np.ndarray) -> ObservedGrasp | None:
+    """The robot's grasp of `candidate` as it stands in `world` now, in the object frame (None: no contact)."""
+    contacts = world.contacts_with(candidate.body, world.hand_geoms)
+    if not contacts:
+        return None
+    object_T_world = invert(world.body_pose(candidate.body))
+    object_T_palm = object_T_world @ world.robot_palm_pose()
+    features = compute_features(candidate.instance, hand, contacts, object_T_palm, object_T_palm_planned,
+                                world.finger_q(), samples)
+    return ObservedGrasp(contacts, object_T_palm, transform_points(object_T_world, world.robot_fingertips()), features)
+
+
+def selection_order(grasps: list[GraspChoice], rehearsed: bool = False) -> list[GraspChoice]:
+    """`grasps` in the order the choice rule prefers them: those within AFFORDANCE_TIE of the best affordance
+    first, most robust first and, among equally robust ones, most typical (log p(o, a, c, T = 1)); then the
+    rest by affordance. On the rehearsed grasps' values if `rehearsed`, else on the simulated check's."""
+    def values(g):
+        if rehearsed:
+            return g.rehearsed.affordance, g.rehearsed.full_log_score
+        return g.affordance, g.full_log_score
+
+    top = max(values(g)[0] for g in grasps)
+    near = [g for g in grasps if values(g)[0] >= top - AFFORDANCE_TIE]
+    rest = [g for g in grasps if values(g)[0] < top - AFFORDANCE_TIE]
+    return (sorted(near, key=lambda g: (-g.quality, -values(g)[1]))
+            + sorted(rest, key=lambda g: -values(g)[0]))
+
+
 def check_check_advance(check_advance: float | None) -> float | None:
     """The simulated check's advance cap as a float in metres (None: no cap); a typed error otherwise."""
     if check_advance is not None and (
@@ -170,6 +252,13 @@ def check_check_advance(check_advance: float | None) -> float | None:
             or not 0.0 <= float(check_advance) <= 0.05):
         raise InvalidInputError(f"check_advance must be None or a distance of 0-0.05 m; got {check_advance!r}")
     return None if check_advance is None else float(check_advance)
+
+
+def check_rehearse(rehearse: int) -> int:
+    """The number of grasps to rehearse as an int >= 0; a typed error otherwise."""
+    if isinstance(rehearse, bool) or not isinstance(rehearse, (int, np.integer)) or rehearse < 0:
+        raise InvalidInputError(f"rehearse must be a count of grasps >= 0; got {rehearse!r}")
+    return int(rehearse)
 
 
 class TaskGraspSkill:
@@ -187,8 +276,15 @@ class TaskGraspSkill:
         decision: str = "bayes",
         check_advance: float | None = None,
         face_points: tuple[float, ...] = (0.0,),
+        rehearse: int = REHEARSE,
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
+        # rehearse: how many of the best simulated grasps are tried with the robot itself in the world's physics
+        # (undone after, `RehearsalWorld`) before the choice, which is then made on what the robot would do. The
+        # check's floating hand closes on a weld, the arm is compliant: its palm stops millimetres short, and
+        # on the boundary of a rule (a contact centre a sixth of the height below the middle) that is a
+        # different grasp. 0, or a world without `rehearsal`, chooses on the check alone.
+        self.rehearse = check_rehearse(rehearse)
         # face_points: the planner's aim points along each face (planner.plan_grasps); the face centres alone by
         # default, as the database's. A mug lying on its side is grasped low only from points towards its base
         # (with (0, 0.85) the SDH finds an affording dish-washing grasp in 18 of 19 episodes, 8 without)
@@ -401,8 +497,10 @@ class TaskGraspSkill:
         and scored with every feature: the affordance p(T = 1 | o, a, c) (for a goal distribution, its
         weighted sum over the tasks). The chosen grasp is a stable one within AFFORDANCE_TIE of the highest
         affordance, the most robust (perturbation pushes survived) of those, and among equally robust ones the
-        most typical of the task's grasps (log p(o, a, c, T = 1)). If none holds, a fresh draw of hypotheses is
-        tried (up to HYPOTHESIS_BATCHES draws); the returned ranking lists every draw's, in order.
+        most typical of the task's grasps (log p(o, a, c, T = 1)) (`selection_order`). If none holds, a fresh
+        draw of hypotheses is tried (up to HYPOTHESIS_BATCHES draws); the returned ranking lists every draw's,
+        in order. `plan_episode` then rehearses the choice and its runners-up with the robot
+        (`choose_by_rehearsal`).
         """
         base_T_world = invert(world.robot_base_pose())
         q0 = world.arm_q()
@@ -452,10 +550,7 @@ class TaskGraspSkill:
         # simulated grasp is of the task's grasps, log p(o, a, c, T = 1): among grasps of one posterior it
         # separates the car grasps whose fingers reach the wheels from those that leave them free
         pool = [g for g in reachable if g.stable] or reachable
-        top = max(g.affordance for g in pool)
-        pool = [g for g in pool if g.affordance >= top - AFFORDANCE_TIE]
-        best = min(pool, key=lambda g: (-g.quality, -g.full_log_score))
-        return ranked, best
+        return ranked, selection_order(pool)[0]
 
     def _reach(self, candidate: Candidate, g: GraspChoice, base_T_world: np.ndarray, q0: np.ndarray,
                world: SkillWorld, attempt: int) -> bool:
@@ -578,12 +673,63 @@ class TaskGraspSkill:
         target = goal.task if self.decision == "map" else goal
         choice = self.select_object(world.candidates(), target)
         ranked, grasp = self.select_grasp(choice.candidate, target, world)
+        if grasp is not None and self.rehearse and hasattr(world, "rehearsal"):
+            grasp = self.choose_by_rehearsal(world, choice.candidate, ranked, grasp, target)
         plan = Plan(goal, choice, ranked, grasp)
         if grasp is not None:
             plan.waypoints = self._waypoints(world, choice.candidate, grasp)
         self.plan, self._cursor = plan, (0, 0)
         self._locked, self._last_fingers = None, None
         return plan
+
+    def choose_by_rehearsal(self, world: RehearsalWorld, candidate: Candidate, ranked: list[GraspChoice],
+                            chosen: GraspChoice, task: "str | Mapping[str, float] | GoalEstimate") -> GraspChoice:
+        """The grasp to execute after trying the check's choice and the next `rehearse - 1` stable grasps in the
+        choice rule's order (`selection_order`) with the robot: among those the robot held, the same rule on
+        the rehearsed grasps' features; the check's choice if the robot held none."""
+        weights = self.task_weights(task)
+        stable = [g for g in ranked if g.feasible and g.stable and g is not chosen]
+        others = selection_order(stable) if stable else []
+        samples = volume_samples(candidate.instance)
+        tried = [chosen] + others[: self.rehearse - 1]
+        for g in tried:
+            self._rehearse(world, candidate, g, weights, samples)
+        held = [g for g in tried if g.rehearsed.held]
+        return selection_order(held, rehearsed=True)[0] if held else chosen
+
+    def _rehearse(self, world: RehearsalWorld, candidate: Candidate, g: GraspChoice, weights: dict[str, float],
+                  samples: np.ndarray) -> Rehearsal:
+        """Try `g` with the robot, from rest on its pregrasp pose to the end of the hold, and undo it; fills in
+        `g.rehearsed`.
+
+        The robot starts at rest on the pregrasp pose (placed, not driven there: that way is checked
+        collision-free and touches nothing) and runs the plan's own approach, close, lock, lift and hold
+        through `act`, so what is rehearsed is what will be executed: over 30 episodes of the Armar-like hand
+        (seeds 2000-2029) the rehearsed grasp's contact centre lay a median 0.0 mm (90%: 0.5 mm) from the
+        executed one's and the tutor judged the two alike in all 30; started on the grasp pose instead,
+        skipping the approach, 0.7 mm (90%: 6 mm), alike in 29.
+        """
+        waypoints = self._waypoints(world, candidate, g)
+        saved = self.plan, self._cursor, self._locked, self._last_fingers
+        try:
+            with world.rehearsal():
+                world.place_robot(g.q_pregrasp, np.asarray(self.hand.preshape(g.hypothesis.preshape).open))
+                z0 = world.body_pose(candidate.body)[2, 3]
+                self.plan = Plan(None, None, [], g, waypoints[1:])  # act() reads only the waypoints
+                self._cursor, self._locked, self._last_fingers = (0, 0), None, None
+                while not self.done:
+                    world.rehearse_step(self.act(None, world))
+                lifted = float(world.body_pose(candidate.body)[2, 3] - z0)
+                seen = observe_grasp(world, self.hand, candidate, g.object_T_palm, samples)
+        finally:
+            self.plan, self._cursor, self._locked, self._last_fingers = saved
+        r = Rehearsal(lifted >= LIFT_HELD and seen is not None, lifted, grasp=seen)
+        if r.held:
+            r.affordance = sum(w * _affords(self._network(t), seen.features) for t, w in weights.items())
+            net = self._network(max(weights, key=weights.get))
+            r.full_log_score = net.log_joint(_usable(net, seen.features), target_state=1)
+        g.rehearsed = r
+        return r
 
     def _waypoints(self, world: SkillWorld, cand: Candidate, g: GraspChoice) -> list[Waypoint]:
         steps = lambda seconds: max(1, int(round(seconds / world.control_dt)))  # noqa: E731

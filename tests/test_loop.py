@@ -13,8 +13,9 @@ from taskgrasp_skill.envs.imitation import TABLE_TOP  # noqa: E402
 from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, UnknownNameError  # noqa: E402
 from taskgrasp_skill.loop import run_episode  # noqa: E402
 from taskgrasp_skill.record import EpisodeRecorder, read_recording  # noqa: E402
-from taskgrasp_skill.skill import TaskGraspSkill  # noqa: E402
+from taskgrasp_skill.skill import TaskGraspSkill, observe_grasp  # noqa: E402
 from taskgrasp_skill.train import default_models_dir, load_demos  # noqa: E402
+from taskgrasp_skill.trials import volume_samples  # noqa: E402
 from taskgrasp_skill.tutor import AFFORDING_CLASSES  # noqa: E402
 
 MODELS = default_models_dir()
@@ -37,7 +38,7 @@ def test_episodes_report_what_physics_and_the_tutor_say(robot, tmp_path):
     demos = load_demos(MODELS)
     skill = TaskGraspSkill(robot, MODELS, seed=1)
     rrd = tmp_path / f"{robot}.rrd"
-    outcomes = []
+    outcomes, coc_gaps = [], []
     with EpisodeRecorder(rrd) as rec:
         for ep in range(2):
             env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=100 + ep)
@@ -55,7 +56,16 @@ def test_episodes_report_what_physics_and_the_tutor_say(robot, tmp_path):
                 assert out.held and out.object_class in AFFORDING_CLASSES[out.true_task]
             assert out.success == (out.held and out.task_satisfied)
             assert out.seconds["total"] > 0
+            # the skill rehearsed its choice with the robot before executing it: the rehearsal foretold the
+            # physics, and the grasp it made is the one executed (contact centre, object frame)
+            g = skill.plan.grasp
+            assert g.rehearsed is not None and out.rehearsed_held == g.rehearsed.held == out.held
+            if out.held:
+                cand = skill.plan.object.candidate
+                now = observe_grasp(env, skill.hand, cand, g.object_T_palm, volume_samples(cand.instance))
+                coc_gaps.append(float(np.linalg.norm(now.features["coc"] - g.rehearsed.grasp.features["coc"])))
             env.close()
+    assert coc_gaps and max(coc_gaps) < 0.01, coc_gaps
     summary = read_recording(rrd)
     assert len(summary.episodes) == 2
     paths = " ".join(summary.entity_paths)
@@ -78,6 +88,9 @@ def test_bad_input_is_refused(tmp_path):
     for bad in (-0.01, 0.2, float("nan"), "1cm", True):
         with pytest.raises(InvalidInputError, match="check_advance"):
             TaskGraspSkill("sdh", MODELS, check_advance=bad)
+    for bad in (-1, 2.0, "4", True, None):
+        with pytest.raises(InvalidInputError, match="rehearse"):
+            TaskGraspSkill("sdh", MODELS, rehearse=bad)
     for bad in ((), (1.0,), (-0.2,), (float("nan"),), ("low",), 0.5):
         with pytest.raises(InvalidInputError, match="face_points"):
             TaskGraspSkill("sdh", MODELS, face_points=bad)
@@ -490,3 +503,87 @@ def test_the_checks_palm_advance_can_be_capped():
         travelled[cap] = float(invert(g.object_T_palm)[2, 3] - invert(h.simulated.object_T_palm)[2, 3])
     env.close()
     assert travelled[0.0] < 0.006 < 0.012 < travelled[None], travelled
+
+
+def _physics_state(env) -> np.ndarray:
+    m, d = env.sim.model._model, env.sim.data._data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    return state
+
+
+def test_a_rehearsal_leaves_the_episode_as_it_was():
+    """Whatever the robot does inside `rehearsal`, the physics comes out bit for bit as it went in, and the
+    episode then runs exactly as in a twin env (same seed) in which nothing was rehearsed."""
+    demos = load_demos(MODELS)
+    env, twin = (robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=9)
+                 for _ in range(2))
+    for e in (env, twin):
+        e.reset()
+    np.testing.assert_array_equal(_physics_state(env), _physics_state(twin))
+    before, steps = _physics_state(env), env.timestep
+    q_home, f_open = env.arm_q(), env.finger_q()
+    with env.rehearsal():
+        env.place_robot(q_home + 0.3, f_open + 0.2)
+        for _ in range(10):
+            env.rehearse_step(np.concatenate([q_home - 0.2, np.ones(len(f_open))]))
+        assert np.abs(env.arm_q() - q_home).max() > 0.1  # the robot did move in there
+    np.testing.assert_array_equal(_physics_state(env), before)
+    assert env.timestep == steps
+    action = np.concatenate([q_home + 0.1, -np.ones(len(f_open))])
+    for _ in range(5):
+        env.step(action)
+        twin.step(action)
+    np.testing.assert_array_equal(_physics_state(env), _physics_state(twin))
+    env.close()
+    twin.close()
+
+
+def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch):
+    """The check's choice and the next rehearse - 1 stable grasps by affordance are tried; among those the
+    robot held, the highest rehearsed affordance wins (ties by robustness, then log p); none held: the
+    check's choice. Checked against a brute-force pick over fake rehearsals."""
+    from taskgrasp_skill import skill as skill_module
+    from taskgrasp_skill.skill import GraspChoice, Rehearsal
+
+    rng = np.random.default_rng(4)
+    sk = TaskGraspSkill("sdh", MODELS, rehearse=3)
+    tried = []
+
+    def fake_rehearse(self, world, candidate, g, weights, samples):
+        held = bool(rng.random() < 0.6)
+        g.rehearsed = Rehearsal(held, 0.1 if held else 0.0, float(rng.choice([0.9, 0.93, 0.5])) if held else -1.0,
+                                float(rng.normal(30.0, 5.0)) if held else -np.inf)
+        tried.append(g)
+        return g.rehearsed
+
+    monkeypatch.setattr(TaskGraspSkill, "_rehearse", fake_rehearse)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", seed=5)
+    cand = env.candidates()[0]
+    for trial in range(20):
+        ranked = [GraspChoice(None, np.eye(4), 0.0, 0.0, feasible=bool(rng.random() < 0.8),
+                              stable=bool(rng.random() < 0.7), affordance=float(rng.choice([0.9, 0.92, 0.6, 0.3])),
+                              quality=float(rng.choice([0.5, 1.0])), full_log_score=float(rng.normal(30, 5)))
+                  for _ in range(8)]
+        chosen = ranked[int(rng.integers(6))]
+        tried.clear()
+        best = sk.choose_by_rehearsal(env, cand, ranked, chosen, "handover")
+        # the check's order, by brute force: its near-best (within the tie window) most robust, then most
+        # typical first, then the rest by affordance
+        stable = [g for g in ranked if g.feasible and g.stable and g is not chosen]
+        if stable:
+            top = max(g.affordance for g in stable)
+            key = lambda g: (g.affordance < top - skill_module.AFFORDANCE_TIE,  # noqa: E731
+                             (-g.quality, -g.full_log_score) if g.affordance >= top - skill_module.AFFORDANCE_TIE
+                             else (-g.affordance, 0.0))
+            stable.sort(key=key)
+        assert tried == [chosen] + stable[:2]
+        held = [g for g in tried if g.rehearsed.held]
+        if not held:
+            assert best is chosen
+            continue
+        top = max(g.rehearsed.affordance for g in held)
+        near = [g for g in held if g.rehearsed.affordance >= top - skill_module.AFFORDANCE_TIE]
+        assert best is sorted(near, key=lambda g: (g.quality, g.rehearsed.full_log_score))[-1]
+    env.close()
