@@ -17,8 +17,8 @@ poses, the arm's configuration and base pose, a collision query, the control per
 `envs.imitation.TaskGraspImitation` implements; any other environment can implement it too. A world that
 also lets the skill try a motion and undo it (`RehearsalWorld`: `rehearsal()`, `place_robot`,
 `rehearse_step`, and the robot's contacts and palm) gets the rehearsal: before committing, the skill runs
-the close, lift and hold of its best few simulated grasps with the robot itself and chooses on what the
-robot did (`TaskGraspSkill(rehearse=)`, `choose_by_rehearsal`). On a real robot that world is its
+the approach, close, lift and hold of its best few simulated grasps with the robot itself, undoes them, and
+chooses on what the robot did (`TaskGraspSkill(rehearse=)`, `choose_by_rehearsal`). On a real robot that world is its
 simulated twin.
 """
 
@@ -48,8 +48,8 @@ PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
 LIFT_HELD = 0.05  # metres the object must rise with the hand for a grasp to count as held (the loop's too)
 # Grasps tried with the robot itself before the choice (`TaskGraspSkill(rehearse=)`): the check's choice and
-# its runners-up. Each costs ~0.5 s (4.3 s of physics from the pregrasp pose to the end of the hold); 8 did
-# no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%).
+# its runners-up. Each costs ~0.5 s (4.3 s of physics from the pregrasp pose to the end of the hold); in a
+# first version, 8 did no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%).
 REHEARSE = 4
 AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
