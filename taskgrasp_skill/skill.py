@@ -151,13 +151,10 @@ class SimulatedGrasp:
 
 
 @dataclass
-class ObservedGrasp:
+class ObservedGrasp(SimulatedGrasp):
     """The robot hand on an object as it stands in a world (object frame), with the grasp's Fig. 9 features."""
 
-    contacts: list[Contact]
-    object_T_palm: np.ndarray
-    fingertips: np.ndarray  # (n_fingers, 3), the hand's fingertip order
-    features: dict
+    features: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -655,14 +652,19 @@ class TaskGraspSkill:
         except SimulationError:
             g.reason = "diverged in simulation"
             return
-        g.affordance = 0.0
-        for t, w in weights.items():
-            g.affordance += w * _affords(self._network(t), feats)
-        net = self._network(max(weights, key=weights.get))
-        g.full_log_score = net.log_joint(_usable(net, feats), target_state=1)
+        g.affordance, g.full_log_score = self._score_closed(feats, weights)
         g.features = feats
         if not g.stable:
             g.reason = "shoves the object in simulation" if shoved else "slips in simulation"
+
+    def _score_closed(self, feats: dict, weights: dict[str, float]) -> tuple[float, float]:
+        """A closed grasp's affordance sum_t w_t p(T_t = 1 | o, a, c) and log p(o, a, c, T = 1) of the most
+        weighted task, from all its features."""
+        affordance = 0.0
+        for t, w in weights.items():
+            affordance += w * _affords(self._network(t), feats)
+        net = self._network(max(weights, key=weights.get))
+        return affordance, net.log_joint(_usable(net, feats), target_state=1)
 
     # ---- acting ------------------------------------------------------------------------------
     def plan_episode(self, world: SkillWorld, goal: GoalEstimate | None = None) -> Plan:
@@ -725,9 +727,7 @@ class TaskGraspSkill:
             self.plan, self._cursor, self._locked, self._last_fingers = saved
         r = Rehearsal(lifted >= LIFT_HELD and seen is not None, lifted, grasp=seen)
         if r.held:
-            r.affordance = sum(w * _affords(self._network(t), seen.features) for t, w in weights.items())
-            net = self._network(max(weights, key=weights.get))
-            r.full_log_score = net.log_joint(_usable(net, seen.features), target_state=1)
+            r.affordance, r.full_log_score = self._score_closed(seen.features, weights)
         g.rehearsed = r
         return r
 
