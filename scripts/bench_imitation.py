@@ -121,8 +121,10 @@ def main() -> None:
             "wall_s": wall,
         })
         results[robot] = {"summary": summary, "episodes": rows}
+        lo, hi = summary["task_success_interval"]
         print(f"{robot}: {n} episodes, goal {summary['goal_accuracy']:.1%}, object {summary['object_accuracy']:.1%}, "
-              f"held {summary['grasp_success']:.1%}, task success {summary['task_success']:.1%} (an affording "
+              f"held {summary['grasp_success']:.1%}, task success {summary['task_success']:.1%} "
+              f"(95% interval {100 * lo:.0f}-{100 * hi:.0f}%; an affording "
               f"grasp among the simulated in {summary['affording_available']:.1%}, success then "
               f"{summary['success_when_available']:.1%}; one chosen then {summary['chosen_when_available']:.1%}, "
               f"success then {summary['success_when_chosen']:.1%}); "

@@ -59,9 +59,11 @@ def _imitate(args: argparse.Namespace) -> int:
             recorder.close()
     for r in robots:
         s = summarize(outcomes[r])
+        lo, hi = s["task_success_interval"]
         print(f"{r}: {s['episodes']} episodes; goal inference {s['goal_accuracy']:.0%}, object "
               f"{s['object_accuracy']:.0%}, grasp held {s['grasp_success']:.0%}, task success "
-              f"{s['task_success']:.0%}, {s['seconds_per_episode']:.1f} s per episode; an affording grasp among "
+              f"{s['task_success']:.0%} (95% interval {100 * lo:.0f}-{100 * hi:.0f}%), "
+              f"{s['seconds_per_episode']:.1f} s per episode; an affording grasp among "
               f"the simulated in {s['affording_available']:.0%}, one chosen then {s['chosen_when_available']:.0%}, "
               f"success then {s['success_when_chosen']:.0%}")
     if args.rrd:

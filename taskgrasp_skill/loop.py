@@ -241,20 +241,32 @@ def _log_ghost(recorder, env, plan, step: int) -> None:
     mujoco.mj_forward(m, d)
 
 
+def rate_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate k / n: how closely n episodes pin the rate down."""
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=level, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
 def summarize(outcomes: list[EpisodeOutcome]) -> dict[str, float]:
-    """Goal-inference accuracy, object accuracy, grasp success, task success and its three factors, mean
-    episode time."""
+    """Goal-inference accuracy, object accuracy, grasp success, task success (with 95% Wilson intervals for
+    goal inference and task success) and its three factors, mean episode time."""
     if not outcomes:
         return {}
     n = len(outcomes)
     available = [o for o in outcomes if o.affording_simulated > 0]
     chosen = [o for o in available if o.chosen_affording]
+    goal = sum(o.inferred_task == o.true_task for o in outcomes)
+    success = sum(bool(o.success) for o in outcomes)
     return {
         "episodes": n,
-        "goal_accuracy": sum(o.inferred_task == o.true_task for o in outcomes) / n,
+        "goal_accuracy": goal / n,
+        "goal_accuracy_interval": rate_interval(goal, n),
         "object_accuracy": sum(o.object_class in AFFORDING_CLASSES[o.true_task] for o in outcomes) / n,
         "grasp_success": sum(o.held for o in outcomes) / n,
-        "task_success": sum(o.success for o in outcomes) / n,
+        "task_success": success / n,
+        "task_success_interval": rate_interval(success, n),
         # the factors of task success: an affording grasp was among the simulated ones; the networks chose
         # one when there was; the robot's execution kept it so
         "affording_available": len(available) / n,
