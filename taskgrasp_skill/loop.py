@@ -249,7 +249,7 @@ def rate_interval(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     return float(ci.low), float(ci.high)
 
 
-def summarize(outcomes: list[EpisodeOutcome]) -> dict[str, float]:
+def summarize(outcomes: list[EpisodeOutcome]) -> dict[str, float | tuple[float, float]]:
     """Goal-inference accuracy, object accuracy, grasp success, task success (with 95% Wilson intervals for
     goal inference and task success) and its three factors, mean episode time."""
     if not outcomes:
