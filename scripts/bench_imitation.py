@@ -111,8 +111,7 @@ def main() -> None:
         ep_time = np.mean([r["seconds"]["total"] for r in rows])
         base = np.mean([r["baseline_step_seconds"] for r in rows])
         exe = np.mean([r["seconds"]["execute"] for r in rows])
-        fields = set(EpisodeOutcome.__dataclass_fields__)
-        summary = summarize([EpisodeOutcome(**{k: v for k, v in r.items() if k in fields}) for r in rows])
+        summary = summarize([EpisodeOutcome.from_dict(r) for r in rows])
         summary.update({
             "reset_s": np.mean([r["seconds"]["reset"] for r in rows]),
             "plan_s": np.mean([r["seconds"]["plan"] for r in rows]),

@@ -19,7 +19,6 @@ from taskgrasp_skill.loop import EpisodeOutcome, summarize
 
 def load_runs(paths: list[Path]) -> dict[str, list[EpisodeOutcome]]:
     """The episodes of every file, by robot hand; ValueError on an unreadable file or a repeated seed."""
-    fields = set(EpisodeOutcome.__dataclass_fields__)
     pooled: dict[str, list[EpisodeOutcome]] = {}
     for path in paths:
         try:
@@ -33,8 +32,7 @@ def load_runs(paths: list[Path]) -> dict[str, list[EpisodeOutcome]]:
                 if row["episode"] in seen:
                     raise ValueError(f"{path}: episode {row['episode']} of {robot} is already pooled")
                 seen.add(row["episode"])
-            pooled.setdefault(robot, []).extend(EpisodeOutcome(**{k: v for k, v in r.items() if k in fields})
-                                                for r in rows)
+            pooled.setdefault(robot, []).extend(EpisodeOutcome.from_dict(r) for r in rows)
     return pooled
 
 

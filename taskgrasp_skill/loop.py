@@ -59,6 +59,12 @@ class EpisodeOutcome:
         """Plain-data form."""
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, row: dict) -> "EpisodeOutcome":
+        """The outcome of a `to_dict` row; keys it does not know (a bench's extra columns) are ignored."""
+        fields = cls.__dataclass_fields__
+        return cls(**{k: v for k, v in row.items() if k in fields})
+
 
 def _record(hand, candidate, grasp, contacts, object_T_palm, fingertips, features) -> GraspRecord:
     """A grasp of the candidate as the tutor sees it (a database record): contacts and hand, object frame."""
