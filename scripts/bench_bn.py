@@ -7,7 +7,9 @@ the same run on the same data and evidence:
     (ours: taskgrasp_skill.bn.learn_bn on pyAgrum; pgmpy: HillClimbSearch 'bic-d' + BayesianEstimator);
   * one goal-inference query p(T | all other variables), hard and soft (likelihood) evidence
     (ours: pyAgrum LazyPropagation through Inference; pgmpy: VariableElimination);
-  * the batch path per row (BatchPosterior over all N rows at once).
+  * the batch path per row (BatchPosterior over all N rows at once);
+  * p(evidence, T = 1) as the skill scores grasp hypotheses (obcl, size hard; npos, dir soft; the rest
+    unobserved): batched over N rows (evidence_probabilities) against pyAgrum one row at a time.
 BLAS threads are capped to 1 (threadpoolctl) and pyAgrum runs single-threaded; times are medians
 (single queries: the median over queries), which resists preemption on shared cores.
 
@@ -26,6 +28,7 @@ import pyagrum as gum
 from threadpoolctl import threadpool_limits
 
 from taskgrasp_skill.bn import BatchPosterior, Inference, chow_liu_arcs, learn_bn
+from taskgrasp_skill.bn.infer import evidence_probabilities
 
 warnings.simplefilter("ignore", FutureWarning)
 logging.getLogger("pgmpy").setLevel(logging.ERROR)
@@ -171,6 +174,26 @@ def main() -> None:
             err_b = float(np.max(np.abs(out[:50] - check)))
             results[soft] = (t_q, t_qp, err, t_b, err_b)
 
+        # ------------------------------------------------- p(evidence, T = 1), as grasps are ranked
+        j_size = names.index("size")
+        score_ev = {"obcl": np.eye(CARDS["obcl"])[codes[:, 1]], "size": np.eye(CARDS["size"])[codes[:, j_size]],
+                    "T": np.eye(2)[np.ones(args.n, dtype=int)]}  # fmt: skip
+        for v in soft_vars:
+            lik = rng.uniform(0.01, 1.0, size=(args.n, CARDS[v]))
+            score_ev[v] = lik / lik.max(axis=1, keepdims=True)  # as the networks pass them: maximum one
+        t_jb = timeit(lambda: evidence_probabilities(bn, score_ev), args.repeats) / args.n
+        joint_b = evidence_probabilities(bn, score_ev)
+        m = min(args.n, 200)
+        t_jr, joint_r = [], []
+        for i in range(m):
+            e = {"obcl": int(codes[i, 1]), "size": int(codes[i, j_size]), "T": 1,
+                 **{v: score_ev[v][i].tolist() for v in soft_vars}}  # fmt: skip
+            t0 = time.perf_counter()
+            joint_r.append(engine.evidence_probability(e))
+            t_jr.append(time.perf_counter() - t0)
+        t_jr = float(np.median(t_jr))
+        err_j = float(np.max(np.abs(joint_b[:m] - np.array(joint_r)) / np.array(joint_r)))
+
     print(f"BN benchmark: N={args.n}, {len(names)} variables (states {min(cards)}-{max(cards)}), "
           f"1 BLAS thread, pyAgrum {gum.__version__}")  # fmt: skip
     print(f"learned arcs: {bn.sizeArcs()} (truth {len(ARCS)})")
@@ -183,6 +206,8 @@ def main() -> None:
               f"{t_qp / t_q:8.1f}x  < 100 us   (max |diff| {err:.1e})")  # fmt: skip
         print(f"{'batch path per row (' + label + ')':44s} {t_b * 1e6:10.3f}us {t_qp * 1e6:10.1f}us "
               f"{t_qp / t_b:8.0f}x  < 5 us     (pyAgrum/batch {t_q / t_b:.0f}x; max |diff| {err_b:.1e})")  # fmt: skip
+    print(f"{'p(e, T = 1) per row, batch vs pyAgrum rows':44s} {t_jb * 1e6:10.3f}us {t_jr * 1e6:10.1f}us "
+          f"{t_jr / t_jb:8.0f}x  (pyAgrum's column; max relative |diff| {err_j:.1e})")  # fmt: skip
 
 
 if __name__ == "__main__":

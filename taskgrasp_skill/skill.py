@@ -440,7 +440,6 @@ class TaskGraspSkill:
         """
         task_w = self.task_weights(task)
         nets = {t: self._network(t) for t in task_w}
-        net = nets[max(task_w, key=task_w.get)]  # the most weighted task's: the single-task score
         obj = candidate.instance
         world = GraspWorld(self.hand, obj)
         plan = plan_grasps(self.hand, obj, n_sphere=48, seed=int(self.rng.integers(1 << 30)),
@@ -448,8 +447,7 @@ class TaskGraspSkill:
         weights = np.array([h.weight for h in plan])
         picks = self.rng.choice(len(plan), size=min(self.n_hypotheses, len(plan)), replace=False,
                                 p=weights / weights.sum())
-        o_ev = _usable(net, self._object_evidence(obj))
-        out = []
+        out, actions = [], []
         for k in picks:
             h = plan[int(k)]
             pre = self.hand.preshape(h.preshape)
@@ -458,14 +456,23 @@ class TaskGraspSkill:
             if trigger is None:
                 continue
             advance = world.palm_gap()
-            a_ev = {"dir": canonical_quaternion(_quat(trigger)), "npos": trigger[:3, 3] / np.linalg.norm(trigger[:3, 3]),
-                    "radius": np.array([np.linalg.norm(trigger[:3, 3] + advance * trigger[:3, 2])])}
-            ev = o_ev | _usable(net, a_ev)
-            out.append(GraspChoice(h, trigger, advance, net.log_joint(ev, target_state=1)))
-            if len(nets) > 1:
-                out[-1].task_log_scores = {t: n.log_joint(_usable(n, ev), target_state=1) for t, n in nets.items()}
+            actions.append((_quat(trigger), trigger[:3, 3] / np.linalg.norm(trigger[:3, 3]),
+                            np.linalg.norm(trigger[:3, 3] + advance * trigger[:3, 2])))
+            out.append(GraspChoice(h, trigger, advance, 0.0))
         if not out:
             raise InvalidInputError(f"no grasp hypothesis reaches the {obj.object_class}")
+        # every reached hypothesis scored at once (the object's evidence is shared, the action's per row)
+        ev = self._object_evidence(obj) | {
+            "dir": canonical_quaternion(np.array([a[0] for a in actions])),
+            "npos": np.array([a[1] for a in actions]),
+            "radius": np.array([[a[2]] for a in actions])}
+        main = max(task_w, key=task_w.get)
+        ev = _usable(nets[main], ev)
+        scores = {t: n.log_joints(_usable(n, ev), target_state=1) for t, n in nets.items()}
+        for i, g in enumerate(out):
+            g.log_score = float(scores[main][i])
+            if len(nets) > 1:
+                g.task_log_scores = {t: float(s[i]) for t, s in scores.items()}
         if len(nets) > 1:
             mix = np.zeros(len(out))
             for t, w in task_w.items():

@@ -12,6 +12,7 @@ import pytest
 from taskgrasp_skill.bn.infer import (
     BatchPosterior,
     Inference,
+    evidence_probabilities,
     likelihood_from_log_density,
     likelihood_from_memberships,
     posterior,
@@ -242,6 +243,53 @@ def test_batch_matches_pyagrum_row_by_row(seed: int) -> None:
     engine = Inference(bn)
     expected = np.stack([engine.posterior(target, row) for row in rows])
     np.testing.assert_allclose(got, expected, atol=1e-9, rtol=0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_batched_evidence_probabilities_match_brute_force_and_pyagrum(seed: int) -> None:
+    """p(e) of many rows of hard (one-hot) and soft evidence at once: the full joint enumerated by hand, and
+    pyAgrum's evidenceProbability row by row."""
+    rng = np.random.default_rng(seed)
+    bn = random_bn(20 + seed, n_vars=7)
+    names = sorted(bn.names())
+    ids = {n: i for i, n in enumerate(names)}
+    observed = list(rng.choice(names, size=4, replace=False))
+    n_rows = 25
+    liks, rows = {}, [dict() for _ in range(n_rows)]
+    for j, n in enumerate(observed):
+        k = bn.variable(n).domainSize()
+        if j % 2:
+            lik = rng.uniform(0.01, 1.0, size=(n_rows, k))
+            lik /= lik.max(axis=1, keepdims=True)  # pyAgrum rescales soft evidence to a maximum of one
+            for r in range(n_rows):
+                rows[r][n] = lik[r].tolist()
+        else:
+            states = rng.integers(k, size=n_rows)
+            lik = np.eye(k)[states]
+            for r in range(n_rows):
+                rows[r][n] = int(states[r])
+        liks[n] = lik
+    got = evidence_probabilities(bn, liks)
+    ops = []
+    for n in names:
+        axes, arr = cpt_axes(bn, n)
+        ops += [arr, [ids[x] for x in axes]]
+    joint = np.einsum(*ops, list(range(len(names))))
+    brute = []
+    for r in range(n_rows):
+        ops_r = [joint, list(range(len(names)))]
+        for n in observed:
+            ops_r += [liks[n][r], [ids[n]]]
+        brute.append(np.einsum(*ops_r, []))
+    np.testing.assert_allclose(got, brute, rtol=1e-10, atol=0)
+    engine = Inference(bn)
+    np.testing.assert_allclose(got, [engine.evidence_probability(row) for row in rows], rtol=1e-9, atol=0)
+    with pytest.raises(DimensionError, match="disagree"):
+        evidence_probabilities(bn, {observed[0]: liks[observed[0]], observed[1]: liks[observed[1]][:3]})
+    with pytest.raises(DimensionError, match="must have shape"):
+        evidence_probabilities(bn, {observed[0]: liks[observed[0]][:, :1]})
+    with pytest.raises(InvalidInputError, match="at least one"):
+        evidence_probabilities(bn, {})
 
 
 def test_batch_hard_array_form_and_markov_blanket() -> None:

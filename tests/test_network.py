@@ -396,3 +396,20 @@ def test_default_discretiser_keeps_positions_within_a_lump() -> None:
     halves = auc(Variable.continuous("coc", 3, SOMDiscretizer(k_range=(2, 15), random_state=0)))
     assert default > 0.95
     assert halves < default - 0.1
+
+
+def test_batched_log_joints_equal_the_row_by_row_scores(fitted: TaskNetwork) -> None:
+    """log p(evidence, T) of many rows at once, with shared and per-row values and a variable left out,
+    equals `log_joint` (pyAgrum, one row at a time)."""
+    table = make_table(30, 9)
+    got = fitted.log_joints({"obj": "mug", "grip": table["grip"], "size": None, "T": 1}, target_state=1)
+    expected = [fitted.log_joint({"obj": "mug", "grip": g}, target_state=1) for g in table["grip"]]
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-10)
+    got = fitted.log_joints({"obj": list(table["obj"]), "grip": table["grip"], "size": table["size"][:, None]})
+    expected = [fitted.log_joint({"obj": o, "grip": g, "size": np.array([s])})
+                for o, g, s in zip(table["obj"], table["grip"], table["size"])]
+    np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-10)
+    with pytest.raises(DimensionError, match="disagree"):
+        fitted.log_joints({"grip": table["grip"], "size": table["size"][:5, None]})
+    with pytest.raises(UnknownNameError):
+        fitted.log_joints({"obj": "plate", "grip": table["grip"]})

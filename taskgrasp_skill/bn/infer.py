@@ -304,6 +304,49 @@ def _multiply_sum(factors: Iterable[_Factor], keep: Sequence[str], ids: dict[str
     return _Factor(tuple(keep), table)
 
 
+def evidence_probabilities(bn: gum.BayesNet, likelihoods: Mapping[str, np.ndarray]) -> np.ndarray:
+    """p(evidence) of many rows at once: `likelihoods` maps observed variables to (N, k) likelihoods (one-hot
+    rows for hard states), and row n gets sum_x prod_v P(x_v | pa) prod_e L_e[n, x_e].
+
+    What `Inference.evidence_probability` gives one row at a time, for rows that share the observed
+    variables; pyAgrum has no batch query. Variables that are no ancestor of an observed one sum out to one
+    and are dropped; the rest is one einsum with a row axis.
+    """
+    names = tuple(bn.names())
+    if not likelihoods:
+        raise InvalidInputError("evidence_probabilities needs at least one observed variable")
+    cards = _cards(bn)
+    rows = set()
+    checked: dict[str, np.ndarray] = {}
+    for name, lik in likelihoods.items():
+        _check_variable(names, name)
+        arr = np.asarray(lik, dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[1] != cards[name]:
+            raise DimensionError(f"likelihoods for {name!r} must have shape (N, {cards[name]}); got {arr.shape}")
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+            raise InvalidInputError(f"likelihoods for {name!r} must be finite and non-negative")
+        rows.add(arr.shape[0])
+        checked[name] = arr
+    if len(rows) != 1:
+        raise DimensionError(f"likelihoods disagree on the number of rows: {sorted(rows)}")
+    relevant: set[str] = set()
+    stack = list(checked)
+    while stack:
+        n = stack.pop()
+        if n not in relevant:
+            relevant.add(n)
+            stack.extend(bn.variable(p).name() for p in bn.parents(n))
+    ids = {n: i for i, n in enumerate(names)}
+    batch = len(names)
+    operands: list[object] = []
+    for n in sorted(relevant):
+        f = _cpt_factor(bn, n)
+        operands += [f.table, [ids[m] for m in f.names]]
+    for n, arr in checked.items():
+        operands += [arr, [batch, ids[n]]]
+    return np.einsum(*operands, [batch], optimize=True)
+
+
 class BatchPosterior:
     """p(target | row) for many rows sharing one evidence pattern, vectorised in numpy.
 

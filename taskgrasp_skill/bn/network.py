@@ -492,6 +492,57 @@ class TaskNetwork(BaseEstimator):
         p = self._inference().evidence_probability(ev)
         return float(np.log(max(p, 1e-300)) + offset)
 
+    def log_joints(self, evidence: Mapping[str, object], target_state: object | None = None) -> np.ndarray:
+        """`log_joint` of many rows at once: name -> a value shared by every row, or a column of N rows.
+
+        Discrete values are states, continuous ones (dim,) vectors (shared) or (N, dim) rows; None leaves a
+        variable unobserved. One batched contraction (`evidence_probabilities`) instead of a pyAgrum query
+        per row: ranking the planner's hundreds of hypotheses by log p(o, a, c, T = 1) is per-episode work.
+        """
+        from taskgrasp_skill.bn.infer import evidence_probabilities
+
+        self._check_fitted()
+        if self.soft_evidence != "likelihood":
+            raise InvalidInputError("log_joints needs soft_evidence='likelihood'")
+        liks: dict[str, np.ndarray] = {}
+        offsets: list[np.ndarray] = []
+        n_rows: set[int] = set()
+        for name, value in (evidence or {}).items():
+            check_name("variable", name, self.variables_)
+            if value is None or name == self.target:
+                continue
+            var = self.variables_[name]
+            k = self.cardinalities_[name]
+            if var.kind == "discrete":
+                shared = not isinstance(value, (list, tuple, np.ndarray))
+                codes, missing = self._discrete_codes(var, [value] if shared else list(value))
+                if missing.any():
+                    raise InvalidInputError(f"column {name!r} has missing values; pass None to leave it out")
+                liks[name] = np.eye(k)[codes]
+            else:
+                arr = np.asarray(value, dtype=np.float64)
+                rows = as_2d_finite(arr.reshape(1, -1) if arr.ndim <= 1 else arr, name, var.dim)
+                ld = self.discretizers_[name].log_density(rows)
+                top = ld.max(axis=1)
+                offsets.append(top)
+                liks[name] = np.exp(ld - top[:, None])
+            if liks[name].shape[0] > 1:
+                n_rows.add(liks[name].shape[0])
+        if len(n_rows) > 1:
+            raise DimensionError(f"evidence columns disagree on the number of rows: {sorted(n_rows)}")
+        if target_state is not None:
+            t = self.variables_[self.target]
+            if target_state not in t.states:
+                raise UnknownNameError(f"state of {self.target}", target_state, t.states)
+            liks[self.target] = np.eye(self.cardinalities_[self.target])[[t.states.index(target_state)]]
+        n = n_rows.pop() if n_rows else 1
+        liks = {name: np.broadcast_to(lik, (n, lik.shape[1])) for name, lik in liks.items()}
+        if not liks:
+            return np.zeros(n)  # nothing observed: p = 1
+        p = evidence_probabilities(self.bn_, liks)
+        offset = np.sum([np.broadcast_to(o, (n,)) for o in offsets], axis=0) if offsets else 0.0
+        return np.log(np.maximum(p, 1e-300)) + offset
+
     def predict_proba(self, table: object) -> np.ndarray:
         """p(target | row) for every row, shape (N, n_classes); columns follow `classes_`."""
         return self.posteriors(self.target, table)
