@@ -304,6 +304,18 @@ def _multiply_sum(factors: Iterable[_Factor], keep: Sequence[str], ids: dict[str
     return _Factor(tuple(keep), table)
 
 
+def _ancestors(bn: gum.BayesNet, names: Iterable[str]) -> set[str]:
+    """`names` and all their ancestors: the variables that do not sum out to one given evidence on `names`."""
+    out: set[str] = set()
+    stack = list(names)
+    while stack:
+        n = stack.pop()
+        if n not in out:
+            out.add(n)
+            stack.extend(bn.variable(p).name() for p in bn.parents(n))
+    return out
+
+
 def evidence_probabilities(bn: gum.BayesNet, likelihoods: Mapping[str, np.ndarray]) -> np.ndarray:
     """p(evidence) of many rows at once: `likelihoods` maps observed variables to (N, k) likelihoods (one-hot
     rows for hard states), and row n gets sum_x prod_v P(x_v | pa) prod_e L_e[n, x_e].
@@ -329,13 +341,7 @@ def evidence_probabilities(bn: gum.BayesNet, likelihoods: Mapping[str, np.ndarra
         checked[name] = arr
     if len(rows) != 1:
         raise DimensionError(f"likelihoods disagree on the number of rows: {sorted(rows)}")
-    relevant: set[str] = set()
-    stack = list(checked)
-    while stack:
-        n = stack.pop()
-        if n not in relevant:
-            relevant.add(n)
-            stack.extend(bn.variable(p).name() for p in bn.parents(n))
+    relevant = _ancestors(bn, checked)
     ids = {n: i for i, n in enumerate(names)}
     batch = len(names)
     operands: list[object] = []
@@ -386,13 +392,7 @@ class BatchPosterior:
         self._ids = {n: i for i, n in enumerate(names)}
 
         # Variables that are not ancestors of the query or the evidence sum out to 1: drop them.
-        relevant: set[str] = set()
-        stack = [target, *observed]
-        while stack:
-            n = stack.pop()
-            if n not in relevant:
-                relevant.add(n)
-                stack.extend(bn.variable(p).name() for p in bn.parents(n))
+        relevant = _ancestors(bn, [target, *observed])
         factors = [_cpt_factor(bn, n) for n in sorted(relevant)]
         hidden = relevant - set(observed) - {target}
         while hidden:  # greedy min-size elimination order
