@@ -7,10 +7,12 @@ arm's IK target is the palm frame (approach axis +z) itself.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv
 
 from taskgrasp_skill.exceptions import DimensionError, NonFiniteError
 from taskgrasp_skill.hands import HandSpec
@@ -100,18 +102,24 @@ class ArmKinematics:
         rng = np.random.default_rng(seed)
         best: IKResult | None = None
         starts = [self._check(q_init)] + [rng.uniform(self.lower, self.upper) for _ in range(restarts)]
+        # the loop runs some 10^5 times an episode: numpy's per-call overhead dominates 6x6 algebra, so the solve
+        # is LAPACK's dgesv called directly (the routine np.linalg.solve wraps, bit for bit the same result) and
+        # the clips are minimum/maximum (np.clip's same values, a third of its cost)
+        model, data, palm, lower, upper = self.model, self.data, self.palm, self.lower, self.upper
+        reg = damping * np.eye(6)
         for q in starts:
             q = q.copy()
             for it in range(max_iter):
-                pin.framesForwardKinematics(self.model, self.data, q)
-                err = pin.log6(self.data.oMf[self.palm].actInv(target)).vector
-                pe, re = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
+                pin.framesForwardKinematics(model, data, q)
+                palm_T_target = data.oMf[palm].actInv(target)
+                err = pin.log6(palm_T_target).vector
+                v, w = err[:3], err[3:]
+                pe, re = math.sqrt(v.dot(v)), math.sqrt(w.dot(w))  # np.linalg.norm's own arithmetic
                 if pe < pos_tol and re < rot_tol:
                     break
-                J = pin.computeFrameJacobian(self.model, self.data, q, self.palm, pin.ReferenceFrame.LOCAL)
-                J = -pin.Jlog6(self.data.oMf[self.palm].actInv(target)) @ J
-                dq = -J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6), err)
-                q = np.clip(q + np.clip(dq, -0.3, 0.3), self.lower, self.upper)
+                J = -pin.Jlog6(palm_T_target) @ pin.computeFrameJacobian(model, data, q, palm, pin.ReferenceFrame.LOCAL)
+                dq = -J.T @ dgesv(J @ J.T + reg, err)[2]
+                q = np.minimum(np.maximum(q + np.minimum(np.maximum(dq, -0.3), 0.3), lower), upper)
             res = IKResult(q, pe < pos_tol and re < rot_tol, pe, re, it + 1)
             if res.success:
                 return res
