@@ -165,6 +165,13 @@ class GraspWorld:
         """
         self.data.mocap_pos[self._mocap] = (world_T_palm @ self.palm_T_base)[:3, 3]
 
+    def _translate_palm(self, world_T_palm: np.ndarray) -> None:
+        """set_palm_pose for a pose whose rotation is that of the last one set: positions only (a scan's
+        thousands of collision queries then skip the quaternion, the same bits every time)."""
+        pos = (world_T_palm @ self.palm_T_base)[:3, 3]
+        self.data.qpos[self._base_qadr:self._base_qadr + 3] = pos
+        self.data.mocap_pos[self._mocap] = pos
+
     def _follow(self, positions, target: np.ndarray, before: int, stop=None) -> None:
         """One step per palm position (target's orientation kept); stops early once `stop()` holds.
 
@@ -277,9 +284,10 @@ class GraspWorld:
 
         def touching(d: float) -> bool:
             pose[:3, 3] = world_T_palm_start[:3, 3] + d * z
-            self.set_palm_pose(pose)
+            self._translate_palm(pose)
             return self.hand_object_penetration() > 0.0
 
+        self.set_palm_pose(pose)  # the orientation, once: the scan only translates the palm
         if touching(0.0):
             return None
         free = self._free_travel(z)

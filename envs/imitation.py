@@ -720,17 +720,69 @@ class TaskGraspImitation(ManipulationEnv):
         mujoco.mj_forward(m, d)
 
     def rehearse_step(self, action: np.ndarray) -> None:
-        """One control period of the physics under `action`, as `step` runs it, without observations or counters."""
+        """One control period of the physics under `action`, as `step` runs it, without observations or counters.
+
+        The first substep runs robosuite's controllers (`_pre_action`: goals, proprioception); the later ones,
+        which robosuite spends mostly on controller bookkeeping the torques never read (site Jacobians, action
+        limits), recompute the arm torques only (`_substep_control`), bit for bit as robosuite would.
+        """
+        later = self._substep_control()
         for i in range(int(self.control_timestep / self.model_timestep)):  # robosuite's MujocoEnv.step, physics only
             if self.lite_physics:
                 self.sim.step1()
             else:
                 self.sim.forward()
-            self._pre_action(action, i == 0)
+            if i == 0 or later is None:
+                self._pre_action(action, i == 0)
+            else:
+                later()
             if self.lite_physics:
                 self.sim.step2()
             else:
                 self.sim.step()
+
+    def _substep_control(self):
+        """The controls of a control period's later substeps, or None where robosuite's own code must run.
+
+        Holds for the controllers this env configures (`controller_config`) on a fixed-base robot with lite
+        physics: a JOINT_POSITION arm without interpolation, whose torque M (kp e - kd qdot) + bias is
+        recomputed here with robosuite's own arithmetic, and simple grip controllers without interpolation,
+        whose command is constant within the period (left as the first substep wrote it). Anything else
+        (other controllers, interpolators, variable impedance): None, and every substep runs `_pre_action`.
+        """
+        from robosuite.controllers.composite.composite_controller import CompositeController
+        from robosuite.controllers.parts.generic.joint_pos import JointPositionController
+        from robosuite.controllers.parts.gripper.simple_grip import SimpleGripController
+        from robosuite.robots.fixed_base_robot import FixedBaseRobot
+
+        if not self.lite_physics:
+            return None
+        m, d = self.sim.model._model, self.sim.data._data
+        arms = []
+        for r in self.robots:
+            if not isinstance(r, FixedBaseRobot) or type(r.composite_controller) is not CompositeController:
+                return None
+            for part, c in r.part_controllers.items():
+                if not r._enabled_parts.get(part, False):
+                    continue
+                if type(c) is SimpleGripController and c.interpolator is None:
+                    continue
+                if type(c) is not JointPositionController or c.interpolator is not None or c.impedance_mode != "fixed":
+                    return None
+                act = r._ref_actuators_indexes_dict[part]
+                arms.append((c, act, m.actuator_ctrlrange[act, 0], m.actuator_ctrlrange[act, 1]))
+        full_m = np.empty((m.nv, m.nv))
+
+        def control() -> None:
+            mujoco.mj_fullM(m, full_m, d.qM)
+            for c, act, low, high in arms:  # JointPositionController.run_controller's and control()'s operations
+                error = np.array(c.goal_qpos) - np.array(d.qpos[c.qpos_index])
+                velocity_error = -np.array(d.qvel[c.qvel_index])
+                desired = np.multiply(np.array(error), np.array(c.kp)) + np.multiply(velocity_error, c.kd)
+                torques = np.dot(full_m[c.qvel_index, :][:, c.qvel_index], desired) + d.qfrc_bias[c.qvel_index]
+                d.ctrl[act] = np.clip(torques, low, high)
+
+        return control
 
     def reward(self, action=None):
         """Sparse: 1 once an object is lifted 5 cm off the table in the robot's hand."""

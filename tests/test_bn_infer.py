@@ -401,3 +401,27 @@ def test_zero_probability_evidence_is_an_error_not_nan() -> None:
         bp({"B": np.array([0, 1])})
     with pytest.raises(InvalidInputError):
         posterior(bn, "A", {"B": 1})
+
+
+def test_pairwise_contraction_matches_plain_einsum():
+    """The contraction path evidence_probabilities and BatchPosterior use (pairwise steps only) gives the
+    sum numpy computes without any path, on random factor sets of the networks' kind: tables over a few of
+    ten variables plus row-wise likelihoods sharing only the row axis."""
+    from taskgrasp_skill.bn.infer import _einsum, _pairwise_path
+
+    rng = np.random.default_rng(5)
+    cards = rng.integers(2, 6, size=10)
+    row = 10  # the row axis' index
+    for _ in range(20):
+        operands: list[object] = []
+        for _ in range(int(rng.integers(3, 7))):
+            idx = sorted(rng.choice(10, size=int(rng.integers(1, 4)), replace=False).tolist())
+            operands += [rng.random([cards[i] for i in idx]), idx]
+        for v in rng.choice(10, size=int(rng.integers(1, 5)), replace=False).tolist():
+            operands += [rng.random((7, cards[v])), [row, v]]
+        path = _pairwise_path(tuple(tuple(s) for s in operands[1::2]), (row,),
+                              tuple(sorted({i: d for a, s in zip(operands[0::2], operands[1::2])
+                                            for i, d in zip(s, np.shape(a))}.items())))
+        assert all(len(step) == 2 for step in path[1:])
+        np.testing.assert_allclose(_einsum(*operands, [row]), np.einsum(*operands, [row], optimize=False),
+                                   rtol=1e-12)

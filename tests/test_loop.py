@@ -588,6 +588,28 @@ def test_a_rehearsal_leaves_the_episode_as_it_was():
     twin.close()
 
 
+@pytest.mark.parametrize("hand", ["sdh", "armar"])
+def test_a_rehearsal_step_is_robosuites_step_bit_for_bit(hand):
+    """`rehearse_step`'s own torques for the later substeps give the physics robosuite's `step` gives: twin
+    envs, one stepped by robosuite, one by `rehearse_step`, under a moving arm and closing fingers."""
+    demos = load_demos(MODELS)
+    env, twin = (robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=hand, demos=demos, seed=9)
+                 for _ in range(2))
+    for e in (env, twin):
+        e.reset()
+    assert env._substep_control() is not None  # the shortcut is what runs below
+    q_home, f_open = env.arm_q(), env.finger_q()
+    for k in range(12):
+        action = np.concatenate([q_home + 0.04 * k * np.sin(np.arange(len(q_home)) + k),
+                                 np.full(len(f_open), 1.0 if k > 5 else -1.0)])
+        env.step(action)
+        twin.rehearse_step(action)
+        np.testing.assert_array_equal(_physics_state(twin), _physics_state(env))
+    assert np.abs(env.arm_q() - q_home).max() > 0.05
+    env.close()
+    twin.close()
+
+
 def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch):
     """The check's choice and the next rehearse - 1 stable grasps by affordance are tried; among those the
     robot held, the highest rehearsed affordance wins (ties by robustness, then log p); none held: the

@@ -18,6 +18,7 @@ Single queries go through pyAgrum's LazyPropagation (junction tree, eq. 3 factor
 
 from __future__ import annotations
 
+import functools
 import math
 
 from collections.abc import Collection, Iterable, Mapping, Sequence
@@ -300,9 +301,49 @@ def _multiply_sum(factors: Iterable[_Factor], keep: Sequence[str], ids: dict[str
     operands: list[object] = []
     for f in factors:
         operands += [f.table, [ids[n] for n in f.names]]
-    table = np.einsum(*operands, [ids[n] for n in keep], optimize=True)
+    table = _einsum(*operands, [ids[n] for n in keep])
     return _Factor(tuple(keep), table)
 
+
+def _einsum(*operands_and_output: object) -> np.ndarray:
+    """np.einsum(op0, sub0, op1, sub1, ..., out) along a path of pairwise contractions (`_pairwise_path`)."""
+    *pairs, output = operands_and_output
+    subs = tuple(tuple(s) for s in pairs[1::2])
+    sizes: dict[int, int] = {}
+    for a, sub in zip(pairs[0::2], subs):
+        sizes.update(zip(sub, np.shape(a)))
+    return np.einsum(*pairs, output, optimize=list(_pairwise_path(subs, tuple(output), tuple(sorted(sizes.items())))))
+
+
+@functools.lru_cache(maxsize=1024)
+def _pairwise_path(subs: tuple[tuple[int, ...], ...], output: tuple[int, ...],
+                   sizes: tuple[tuple[int, int], ...]) -> tuple:
+    """An einsum path of pairwise steps, each the pair whose contraction shrinks the operands most (result's
+    size less the two inputs', ties to fewer multiply-adds); cached, since a network's queries repeat shapes.
+
+    Written here because numpy's greedy path stops pairing once every pair would grow an intermediate and
+    contracts the rest in one nested loop over all their indices: on the shipped robot networks' batched
+    p(o, a, c, T = 1) over 400 rows that took 0.5-1,660 ms a query, these paths 0.4-1.3 ms (the slowest case,
+    the Armar-like hand's handover network, is one its likelihood factors make, sharing only the row axis).
+    """
+    dim = dict(sizes)
+    size = lambda idx: math.prod(dim[x] for x in idx)  # noqa: E731
+    live, out = [frozenset(s) for s in subs], frozenset(output)
+    path: list[tuple[int, int]] = []
+    while len(live) > 1:
+        best = None
+        for i in range(len(live)):
+            for j in range(i + 1, len(live)):
+                union = live[i] | live[j]
+                rest = [s for k, s in enumerate(live) if k != i and k != j]
+                result = frozenset(x for x in union if x in out or any(x in s for s in rest))
+                key = (size(result) - size(live[i]) - size(live[j]), size(union))
+                if best is None or key < best[0]:
+                    best = (key, i, j, result)
+        _, i, j, result = best
+        path.append((i, j))
+        live = [s for k, s in enumerate(live) if k not in (i, j)] + [result]
+    return ("einsum_path", *path)
 
 def _ancestors(bn: gum.BayesNet, names: Iterable[str]) -> set[str]:
     """`names` and all their ancestors: the variables that do not sum out to one given evidence on `names`."""
@@ -350,7 +391,7 @@ def evidence_probabilities(bn: gum.BayesNet, likelihoods: Mapping[str, np.ndarra
         operands += [f.table, [ids[m] for m in f.names]]
     for n, arr in checked.items():
         operands += [arr, [batch, ids[n]]]
-    return np.einsum(*operands, [batch], optimize=True)
+    return _einsum(*operands, [batch])
 
 
 class BatchPosterior:
@@ -533,7 +574,7 @@ class BatchPosterior:
                 out *= sub
         else:
             out_sub = [batch, ids[self.target]] if batched else [ids[self.target]]
-            out = np.einsum(*operands, out_sub, optimize="greedy")
+            out = _einsum(*operands, out_sub)
             out = np.broadcast_to(out, (n, k_t)).copy()
         total = out.sum(axis=1, keepdims=True)
         bad = ~(np.isfinite(total[:, 0]) & (total[:, 0] > 0))
