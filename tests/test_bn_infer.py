@@ -425,3 +425,7 @@ def test_pairwise_contraction_matches_plain_einsum():
         assert all(len(step) == 2 for step in path[1:])
         np.testing.assert_allclose(_einsum(*operands, [row]), np.einsum(*operands, [row], optimize=False),
                                    rtol=1e-12)
+    # a lone factor summed to a subset of its variables (a network of one node), and a scalar total
+    table, weights = rng.random((3, 4, 5)), rng.random(5)
+    np.testing.assert_allclose(_einsum(table, [0, 1, 2], [1]), table.sum(axis=(0, 2)), rtol=1e-12)
+    np.testing.assert_allclose(_einsum(table, [0, 1, 2], weights, [2], []), (table * weights).sum(), rtol=1e-12)

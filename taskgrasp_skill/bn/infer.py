@@ -308,6 +308,8 @@ def _multiply_sum(factors: Iterable[_Factor], keep: Sequence[str], ids: dict[str
 def _einsum(*operands_and_output: object) -> np.ndarray:
     """np.einsum(op0, sub0, op1, sub1, ..., out) along a path of pairwise contractions (`_pairwise_path`)."""
     *pairs, output = operands_and_output
+    if len(pairs) == 2:  # one operand: nothing to pair (and numpy's path-driven einsum would skip its sums)
+        return np.einsum(*pairs, output)
     subs = tuple(tuple(s) for s in pairs[1::2])
     sizes: dict[int, int] = {}
     for a, sub in zip(pairs[0::2], subs):
@@ -344,6 +346,7 @@ def _pairwise_path(subs: tuple[tuple[int, ...], ...], output: tuple[int, ...],
         path.append((i, j))
         live = [s for k, s in enumerate(live) if k not in (i, j)] + [result]
     return ("einsum_path", *path)
+
 
 def _ancestors(bn: gum.BayesNet, names: Iterable[str]) -> set[str]:
     """`names` and all their ancestors: the variables that do not sum out to one given evidence on `names`."""
