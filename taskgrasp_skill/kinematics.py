@@ -12,7 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgesv
+
+try:  # np.linalg.solve's own kernel without its Python wrapper (a quarter of the call's time on a 6x6 system)
+    from numpy.linalg._umath_linalg import solve1 as _solve
+except ImportError:  # a numpy that moved its private module: the public call, same result
+    _solve = np.linalg.solve
 
 from taskgrasp_skill.exceptions import DimensionError, NonFiniteError
 from taskgrasp_skill.hands import HandSpec
@@ -103,7 +107,8 @@ class ArmKinematics:
         best: IKResult | None = None
         starts = [self._check(q_init)] + [rng.uniform(self.lower, self.upper) for _ in range(restarts)]
         # the loop runs some 10^5 times an episode: numpy's per-call overhead dominates 6x6 algebra, so the solve
-        # is LAPACK's dgesv called directly (the routine np.linalg.solve wraps, bit for bit the same result) and
+        # is np.linalg.solve's gufunc called directly (bit for bit its result: scipy's dgesv, a different
+        # OpenBLAS build, differs in the last bit on some CPUs, and an episode's physics follows such bits) and
         # the clips are minimum/maximum (np.clip's same values, a third of its cost)
         model, data, palm, lower, upper = self.model, self.data, self.palm, self.lower, self.upper
         reg = damping * np.eye(6)
@@ -118,7 +123,7 @@ class ArmKinematics:
                 if pe < pos_tol and re < rot_tol:
                     break
                 J = -pin.Jlog6(palm_T_target) @ pin.computeFrameJacobian(model, data, q, palm, pin.ReferenceFrame.LOCAL)
-                dq = -J.T @ dgesv(J @ J.T + reg, err)[2]
+                dq = -J.T @ _solve(J @ J.T + reg, err)
                 q = np.minimum(np.maximum(q + np.minimum(np.maximum(dq, -0.3), 0.3), lower), upper)
             res = IKResult(q, pe < pos_tol and re < rot_tol, pe, re, it + 1)
             if res.success:
