@@ -49,7 +49,8 @@ LIFT = 0.10
 LIFT_HELD = 0.05  # metres the object must rise with the hand for a grasp to count as held (the loop's too)
 # Grasps tried with the robot itself before the choice (`TaskGraspSkill(rehearse=)`): the check's choice and
 # its runners-up. Each costs ~0.5 s (4.3 s of physics from the pregrasp pose to the end of the hold); in a
-# first version, 8 did no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%).
+# first version, 8 did no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%), nor later (SDH 75%
+# against 77%, Armar 76% against 78%).
 REHEARSE = 4
 AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
