@@ -48,7 +48,7 @@ PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
 LIFT_HELD = 0.05  # metres the object must rise with the hand for a grasp to count as held (the loop's too)
 # Grasps tried with the robot itself before the choice (`TaskGraspSkill(rehearse=)`): the check's choice and
-# its runners-up. Each costs ~0.5 s (4.3 s of physics from the pregrasp pose to the end of the hold); in a
+# its runners-up. Each costs ~0.4 s (4.3 s of physics from the pregrasp pose to the end of the hold); in a
 # first version, 8 did no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%), nor later (SDH 75%
 # against 77%, Armar 76% against 78%).
 REHEARSE = 4
