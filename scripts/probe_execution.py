@@ -20,7 +20,11 @@ succeeded, and those in which either did. With `--max-grasps` at least the numbe
 (40), every grasp that held in the check is executed, and the last column is the ceiling of a perfect
 choice among the grasps the skill simulated: its hypothesis draw, check and execution as they are.
 `--affording-only` executes only the grasps that afford the true task as simulated (faster; a lower bound
-on that ceiling, as the check and the robot judge some grasps differently).
+on that ceiling, as the check and the robot judge some grasps differently). `--all-hypotheses` plans with
+an unbounded budget (every hypothesis of the planner's draw is reach-checked and simulated, as in
+`probe_availability.py`, and nothing is rehearsed) and executes every grasp the arm reaches, whether or not
+it held in the check: the last column is then the ceiling of any choice among the hypotheses of the draw,
+the check's optimism and pessimism included, and the skill's column is that unbounded plan's own choice.
 """
 
 from __future__ import annotations
@@ -41,7 +45,8 @@ def _demos():
     return load_demos(default_models_dir())
 
 
-def _episode(robot: str, seed: int, check_advance: float | None = None, base=None, grasp=None):
+def _episode(robot: str, seed: int, check_advance: float | None = None, base=None, grasp=None,
+             unbounded: bool = False):
     """One seeded episode: the skill's own plan, or, given `base` (an earlier plan of the same episode) and
     one of its `grasp`s, that grasp executed in a fresh copy of the scene without planning again.
 
@@ -56,6 +61,8 @@ def _episode(robot: str, seed: int, check_advance: float | None = None, base=Non
     from taskgrasp_skill.train import default_models_dir
 
     extra = {} if check_advance is None else {"check_advance": check_advance}
+    if unbounded and base is None:  # every hypothesis of the draw reach-checked and simulated, none rehearsed
+        extra |= {"max_ik_attempts": 10**6, "n_simulated": 10**6, "rehearse": 0}
     skill = TaskGraspSkill(robot, default_models_dir(), seed=seed, **extra)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=_demos(), seed=seed)
     skill.seed(seed)
@@ -73,7 +80,9 @@ def _episode(robot: str, seed: int, check_advance: float | None = None, base=Non
         return p
 
     def stepped(obs=None, world=None):
-        if "lock" not in seen and skill.phase == "lock":  # the first step of the lock: the close is over
+        # the first step of the lock: the close is over ("plan" is set once planning, and with it the
+        # rehearsals' own calls of act, is done)
+        if "plan" in seen and "lock" not in seen and skill.phase == "lock":
             p = seen["plan"]
             palm_T_object = invert(world.robot_palm_pose()) @ world.body_pose(p.object.candidate.body)
             seen["lock"] = float(invert(p.grasp.object_T_palm)[2, 3] - palm_T_object[2, 3])
@@ -87,35 +96,52 @@ def _episode(robot: str, seed: int, check_advance: float | None = None, base=Non
     return out, seen["plan"], seen.get("lock")
 
 
-def _probe(args: tuple[str, int, list[str] | None, int, float | None, bool]) -> tuple[dict | None, list[dict]]:
+def _true_task(robot: str, seed: int) -> str:
+    """The task the seeded episode's demonstration shows (its reset, as run_episode's)."""
+    import robosuite
+
+    import taskgrasp_skill.envs.imitation  # noqa: F401  (registers the environment)
+
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=_demos(), seed=seed)
+    try:
+        env.reset()
+        return env.demo.task
+    finally:
+        env.close()
+
+
+def _probe(args: tuple[str, int, list[str] | None, int, float | None, bool, bool]) -> tuple[dict | None, list[dict]]:
     """One episode: its summary (None if its task is not probed) and a row per grasp executed."""
-    robot, seed, tasks, max_grasps, check_advance, affording_only = args
+    robot, seed, tasks, max_grasps, check_advance, affording_only, unbounded = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from taskgrasp_skill.envs.transforms import invert
     from taskgrasp_skill.loop import affording_grasps
 
-    out, base, _ = _episode(robot, seed, check_advance)
-    if tasks and out.true_task not in tasks:
+    if tasks and _true_task(robot, seed) not in tasks:  # a reset tells, without planning the episode
         return None, []
+    out, base, _ = _episode(robot, seed, check_advance, unbounded=unbounded)
     stable = [g for g in base.grasps if g.simulated is not None and g.stable]
+    executed = [g for g in base.grasps if g.feasible] if unbounded else stable
     cand = base.object.candidate
     h = float(cand.instance.size[2])
     affording = {id(g) for g in affording_grasps(robot, cand, stable, out.true_task)} if stable else set()
     episode = {"seed": seed, "task": out.true_task, "skill_success": out.success, "stable": len(stable),
                "affording": len(affording), "executed": 0, "any_success": False}
     rows = []
-    for k, g in enumerate(stable):
+    for k, g in enumerate(executed):
         if episode["executed"] >= max_grasps:
             break
         if affording_only and id(g) not in affording:
             continue
         episode["executed"] += 1
         o, _, robot_advance = _episode(robot, seed, check_advance, base, g)
-        check_advance_done = float(invert(g.object_T_palm)[2, 3] - invert(g.simulated.object_T_palm)[2, 3])
+        check_advance_done = (float(invert(g.object_T_palm)[2, 3] - invert(g.simulated.object_T_palm)[2, 3])
+                              if g.simulated is not None else float("nan"))
         rows.append({
             "seed": seed, "task": out.true_task, "object": cand.instance.object_class, "grasp": k,
             "chosen": g is base.grasp, "preshape": g.hypothesis.preshape, "affordance": g.affordance,
-            "check_affording": id(g) in affording, "coc_z_over_h": float(np.asarray(g.features["coc"])[2]) / h,
+            "check_affording": id(g) in affording, "check_held": bool(g.stable), "check_reason": g.reason,
+            "coc_z_over_h": float(np.asarray(g.features["coc"])[2]) / h if g.features else float("nan"),
             "robot_held": o.held, "robot_success": o.success, "reason": o.reason,
             "advance_commanded": float(g.advance), "advance_check": check_advance_done,
             "advance_robot": robot_advance,
@@ -134,6 +160,8 @@ def main() -> None:
     ap.add_argument("--max-grasps", type=int, default=8, help="grasps that held in the check executed per episode")
     ap.add_argument("--affording-only", action="store_true",
                     help="execute only the grasps affording the true task as simulated (a lower bound on the ceiling)")
+    ap.add_argument("--all-hypotheses", action="store_true",
+                    help="plan with an unbounded budget and execute every reachable grasp (the ceiling of any choice)")
     ap.add_argument("--check-advance", type=float, default=None, help="metres (default: the skill's)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
@@ -149,7 +177,7 @@ def main() -> None:
     episodes: list[dict] = []
     with ProcessPoolExecutor(args.workers) as pool:
         jobs = pool.map(_probe, [(args.robot, s, args.tasks, args.max_grasps, args.check_advance,
-                                  args.affording_only) for s in seeds])
+                                  args.affording_only, args.all_hypotheses) for s in seeds])
         for episode, chunk in tqdm(jobs, total=len(seeds), desc=f"execute {args.robot}"):
             rows += chunk
             if episode is not None:
@@ -171,7 +199,7 @@ def main() -> None:
         adv = [(r["advance_check"], r["advance_robot"]) for r in rows if r["advance_robot"] is not None]
         if adv:
             c, r_ = np.array(adv).T
-            print(f"palm advance while closing, median: check {1000 * np.median(c):.0f} mm, robot {1000 * np.median(r_):.0f} mm")
+            print(f"palm advance while closing, median: check {1000 * np.nanmedian(c):.0f} mm, robot {1000 * np.median(r_):.0f} mm")
     if episodes:
         print("\nper task: episodes, the skill's successes, episodes in which an executed grasp succeeded, either")
         for task in sorted({e["task"] for e in episodes}) + [None]:
@@ -180,7 +208,8 @@ def main() -> None:
                   f"{sum(e['any_success'] for e in es):>4} {sum(e['any_success'] or e['skill_success'] for e in es):>4}")
     if args.json:
         atomic_write_text(args.json, json.dumps({"robot": args.robot, "check_advance": args.check_advance,
-                                                 "affording_only": args.affording_only, "episodes": episodes,
+                                                 "affording_only": args.affording_only,
+                                                 "all_hypotheses": args.all_hypotheses, "episodes": episodes,
                                                  "grasps": rows}, indent=1))
 
 

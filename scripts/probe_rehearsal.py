@@ -1,0 +1,158 @@
+"""What the skill could choose from after rehearsing: every grasp it closed in simulation, tried with the robot.
+
+For each seeded episode (the benchmark's seeds give the same scenes and demonstrations), the skill infers the
+goal, chooses the object and runs its simulated check as in the loop; then every reachable grasp whose check
+closed on the object (held in the check or not: the check's weld shoves objects that the compliant arm does
+not) is rehearsed with the robot (`TaskGraspSkill._rehearse`, undone after each), up to `--max-grasps`. Per
+rehearsed grasp it records the check's values (held, affordance, robustness, log p(o, a, c, T = 1)), the
+rehearsal's (held, affordance and log score on the robot grasp's features) and the tutor's verdict on the
+robot grasp for the true task: the rehearsal matches the executed grasp to a fraction of a millimetre
+(docs/loop_findings.md), so the verdict is the episode's outcome had the skill chosen it. Choice rules can then
+be compared offline (`--rules`), and the episodes with any affording rehearsed grasp are the ceiling of a
+choice among them. Like the other probes this is the judge's view; the skill never sees the tutor.
+
+    python scripts/probe_rehearsal.py --robot sdh [--seed 1000] [--episodes 100] [--tasks pouring ...]
+        [--max-grasps 40] [--workers 2] [--json FILE]
+    python scripts/probe_rehearsal.py --from-json FILE   # the offline comparison of an earlier run
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+
+@functools.lru_cache(maxsize=None)
+def _skill_and_demos(robot: str):
+    """One skill (choosing on the check alone) and the demonstrations per worker process."""
+    from taskgrasp_skill.skill import TaskGraspSkill
+    from taskgrasp_skill.train import default_models_dir, load_demos
+
+    folder = default_models_dir()
+    return TaskGraspSkill(robot, folder, rehearse=0), load_demos(folder)
+
+
+def _jsonable(features: dict) -> dict:
+    return {k: (v if isinstance(v, str) else np.asarray(v, dtype=float).ravel().tolist()) for k, v in features.items()}
+
+
+def _probe(args: tuple[str, int, list[str] | None, int]) -> dict | None:
+    robot, seed, tasks, max_grasps = args
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import robosuite
+
+    import taskgrasp_skill.envs.imitation  # noqa: F401  (registers the environment)
+    from taskgrasp_skill.trials import volume_samples
+    from taskgrasp_skill.hands import get_hand
+    from taskgrasp_skill.loop import _record
+    from taskgrasp_skill.skill import selection_order
+    from taskgrasp_skill.tutor import Tutor
+
+    skill, demos = _skill_and_demos(robot)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=seed)
+    try:
+        env.reset()
+        task = env.demo.task
+        if tasks and task not in tasks:
+            return None
+        skill.seed(seed)
+        skill.observe(env.demo_observation)
+        goal = skill.infer_goal()
+        plan = skill.plan_episode(env, goal)
+        cand = plan.object.candidate
+        weights = skill.task_weights(goal)
+        hand, tutor = get_hand(robot), Tutor(noise=None)
+        samples = volume_samples(cand.instance)
+        closed = [g for g in plan.grasps if g.feasible and g.features is not None]
+        stable = [g for g in closed if g.stable]
+        check_rank = {id(g): k for k, g in enumerate(selection_order(stable))} if stable else {}
+        rows = []
+        for g in closed[:max_grasps]:
+            r = skill._rehearse(env, cand, g, weights, samples)
+            row = {"check_held": bool(g.stable), "check_affordance": g.affordance, "quality": g.quality,
+                   "check_log_score": g.full_log_score, "check_rank": check_rank.get(id(g)),
+                   "reason": g.reason, "held": bool(r.held), "chosen_by_check": g is plan.grasp}
+            if r.held:
+                rec = _record(hand, cand, g, r.grasp.contacts, r.grasp.object_T_palm, r.grasp.fingertips,
+                              r.grasp.features)
+                row |= {"affordance": r.affordance, "log_score": r.full_log_score,
+                        "affords": bool(tutor(rec)[task]), "margin": float(tutor.margins(rec)[task]),
+                        "features": _jsonable(r.grasp.features)}
+            rows.append(row)
+        return {"seed": seed, "task": task, "inferred": goal.task, "object": cand.instance.object_class,
+                "weights": weights, "grasps": rows}
+    finally:
+        env.close()
+
+
+def _choose(rows: list[dict], rule: str, tie: float = 0.05, k: int = 4) -> dict | None:
+    """The grasp a choice rule takes among one episode's rehearsed grasps (None: none held)."""
+    def order(pool, aff, score):
+        if not pool:
+            return []
+        top = max(r[aff] for r in pool)
+        near = [r for r in pool if r[aff] >= top - tie]
+        rest = [r for r in pool if r[aff] < top - tie]
+        return sorted(near, key=lambda r: (-r["quality"], -r[score])) + sorted(rest, key=lambda r: -r[aff])
+
+    if rule == "skill":  # the shipped rule: the check's choice and its next k - 1 stable grasps rehearsed
+        tried = sorted((r for r in rows if r["check_rank"] is not None), key=lambda r: r["check_rank"])[:k]
+        held = [r for r in tried if r["held"]]
+        return order(held, "affordance", "log_score")[0] if held else (tried[0] if tried else None)
+    held = [r for r in rows if r["held"]]
+    if rule == "all":  # the same rule over every rehearsed grasp the robot held
+        return order(held, "affordance", "log_score")[0] if held else None
+    if rule == "affordance":  # the highest affordance on the robot grasp, no tie
+        return max(held, key=lambda r: r["affordance"]) if held else None
+    raise ValueError(rule)
+
+
+def report(episodes: list[dict]) -> None:
+    """Per true task: episodes, ceiling (any rehearsed grasp affords), and each rule's successes."""
+    rules = ("skill", "all", "affordance")
+    tasks = sorted({e["task"] for e in episodes})
+    print(f"{'task':<13} {'episodes':>8} {'ceiling':>8} " + " ".join(f"{r:>10}" for r in rules))
+    for task in tasks + [None]:
+        es = [e for e in episodes if task is None or e["task"] == task]
+        ceiling = sum(any(r.get("affords") for r in e["grasps"]) for e in es)
+        wins = []
+        for rule in rules:
+            picks = [_choose(e["grasps"], rule) for e in es]
+            wins.append(sum(bool(p and p.get("affords")) for p in picks))
+        print(f"{task or 'all':<13} {len(es):>8} {ceiling:>8} " + " ".join(f"{w:>10}" for w in wins))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robot", default="sdh", choices=["sdh", "armar"])
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--tasks", nargs="+", default=None, help="probe only episodes whose true task is one of these")
+    ap.add_argument("--max-grasps", type=int, default=40, help="grasps rehearsed per episode")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--from-json", default=None, help="report an earlier run's file instead of probing")
+    args = ap.parse_args()
+    if args.from_json:
+        report(json.load(open(args.from_json))["episodes"])
+        return
+    from tqdm import tqdm
+
+    from taskgrasp_skill.io import atomic_write_text
+
+    seeds = list(range(args.seed, args.seed + args.episodes))
+    with ProcessPoolExecutor(args.workers) as pool:
+        jobs = pool.map(_probe, [(args.robot, s, args.tasks, args.max_grasps) for s in seeds])
+        episodes = [e for e in tqdm(jobs, total=len(seeds), desc=f"rehearse {args.robot}") if e is not None]
+    report(episodes)
+    if args.json:
+        atomic_write_text(args.json, json.dumps({"robot": args.robot, "episodes": episodes}, indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()
