@@ -13,7 +13,12 @@ choice among them. Like the other probes this is the judge's view; the skill nev
 
     python scripts/probe_rehearsal.py --robot sdh [--seed 1000] [--episodes 100] [--tasks pouring ...]
         [--max-grasps 40] [--workers 2] [--json FILE]
-    python scripts/probe_rehearsal.py --from-json FILE   # the offline comparison of an earlier run
+    python scripts/probe_rehearsal.py --from-json FILE [--models DIR]   # the offline comparison of an earlier run
+
+With `--models` (a folder `taskgrasp train` wrote) the rehearsed grasps are scored again, from their recorded
+features and the episode's goal weights, by that folder's robot-hand networks before the rules are replayed:
+a variant of the networks is compared on the same grasps in seconds, without running the loop (the grasps
+rehearsed stay those of the shipped models' plan).
 """
 
 from __future__ import annotations
@@ -90,6 +95,25 @@ def _probe(args: tuple[str, int, list[str] | None, int]) -> dict | None:
         env.close()
 
 
+def rescore(episodes: list[dict], robot: str, models_dir: str) -> list[dict]:
+    """The episodes with each held rehearsed grasp's affordance and log score from `models_dir`'s networks."""
+    from taskgrasp_skill.skill import _affords, _usable
+    from taskgrasp_skill.train import HandModels
+
+    nets = HandModels.load(os.path.join(models_dir, robot, "full"), robot).networks
+    out = json.loads(json.dumps(episodes))  # a deep copy
+    for e in out:
+        weights = e["weights"]
+        main = nets[max(weights, key=weights.get)]
+        for r in e["grasps"]:
+            if not r["held"]:
+                continue
+            f = {k: v if isinstance(v, str) else np.asarray(v, dtype=float) for k, v in r["features"].items()}
+            r["affordance"] = sum(w * _affords(nets[t], f) for t, w in weights.items())
+            r["log_score"] = float(main.log_joint(_usable(main, f), target_state=1))
+    return out
+
+
 def _choose(rows: list[dict], rule: str, tie: float = 0.05, k: int = 4) -> dict | None:
     """The grasp a choice rule takes among one episode's rehearsed grasps (None: none held)."""
     def order(pool, aff, score):
@@ -137,10 +161,19 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", default=None)
     ap.add_argument("--from-json", default=None, help="report an earlier run's file instead of probing")
+    ap.add_argument("--models", default=None, help="with --from-json: score the grasps with these models first")
     args = ap.parse_args()
     if args.from_json:
-        report(json.load(open(args.from_json))["episodes"])
+        try:
+            with open(args.from_json) as fh:
+                run = json.load(fh)
+            episodes, robot = run["episodes"], run["robot"]
+        except (OSError, ValueError, KeyError) as exc:
+            raise SystemExit(f"cannot read probe file {args.from_json}: {exc}") from exc
+        report(rescore(episodes, robot, args.models) if args.models else episodes)
         return
+    if args.models:
+        ap.error("--models only rescores a recorded run (--from-json)")
     from tqdm import tqdm
 
     from taskgrasp_skill.io import atomic_write_text
