@@ -114,23 +114,28 @@ def rescore(episodes: list[dict], robot: str, models_dir: str) -> list[dict]:
     return out
 
 
-def _choose(rows: list[dict], rule: str, tie: float = 0.05, k: int = 4) -> dict | None:
-    """The grasp a choice rule takes among one episode's rehearsed grasps (None: none held)."""
-    def order(pool, aff, score):
-        if not pool:
-            return []
-        top = max(r[aff] for r in pool)
-        near = [r for r in pool if r[aff] >= top - tie]
-        rest = [r for r in pool if r[aff] < top - tie]
-        return sorted(near, key=lambda r: (-r["quality"], -r[score])) + sorted(rest, key=lambda r: -r[aff])
+def _choose(rows: list[dict], rule: str) -> dict | None:
+    """The grasp a choice rule takes among one episode's rehearsed grasps (None: none held).
 
-    if rule == "skill":  # the shipped rule: the check's choice and its next k - 1 stable grasps rehearsed
-        tried = sorted((r for r in rows if r["check_rank"] is not None), key=lambda r: r["check_rank"])[:k]
+    "skill" and "all" replay the skill's own `selection_order` on the rehearsed values (rows wrapped as its
+    grasps), so the replay follows the shipped rule and its constants.
+    """
+    from types import SimpleNamespace
+
+    from taskgrasp_skill.skill import REHEARSE, selection_order
+
+    def first(pool):
+        grasps = [SimpleNamespace(row=r, quality=r["quality"], rehearsed=SimpleNamespace(
+            affordance=r["affordance"], full_log_score=r["log_score"])) for r in pool]
+        return selection_order(grasps, rehearsed=True)[0].row
+
+    if rule == "skill":  # the shipped rule: the check's choice and its next REHEARSE - 1 stable grasps rehearsed
+        tried = sorted((r for r in rows if r["check_rank"] is not None), key=lambda r: r["check_rank"])[:REHEARSE]
         held = [r for r in tried if r["held"]]
-        return order(held, "affordance", "log_score")[0] if held else (tried[0] if tried else None)
+        return first(held) if held else (tried[0] if tried else None)
     held = [r for r in rows if r["held"]]
     if rule == "all":  # the same rule over every rehearsed grasp the robot held
-        return order(held, "affordance", "log_score")[0] if held else None
+        return first(held) if held else None
     if rule == "affordance":  # the highest affordance on the robot grasp, no tie
         return max(held, key=lambda r: r["affordance"]) if held else None
     raise ValueError(rule)
