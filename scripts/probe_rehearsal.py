@@ -87,7 +87,11 @@ def _probe(args: tuple[str, int, list[str] | None, int]) -> dict | None:
                               r.grasp.features)
                 row |= {"affordance": r.affordance, "log_score": r.full_log_score,
                         "affords": bool(tutor(rec)[task]), "margin": float(tutor.margins(rec)[task]),
-                        "features": _jsonable(r.grasp.features)}
+                        "features": _jsonable(r.grasp.features),
+                        # the hand as the tutor sees it, so other features can be derived offline
+                        "fingertips": np.asarray(r.grasp.fingertips, dtype=float).tolist(),
+                        "contacts": [[*map(float, c.pos), c.part] for c in r.grasp.contacts],
+                        "object_T_palm": np.asarray(r.grasp.object_T_palm, dtype=float).tolist()}
             rows.append(row)
         return {"seed": seed, "task": task, "inferred": goal.task, "object": cand.instance.object_class,
                 "weights": weights, "grasps": rows}
@@ -97,6 +101,7 @@ def _probe(args: tuple[str, int, list[str] | None, int]) -> dict | None:
 
 def rescore(episodes: list[dict], robot: str, models_dir: str) -> list[dict]:
     """The episodes with each held rehearsed grasp's affordance and log score from `models_dir`'s networks."""
+    from taskgrasp_skill.features import extra_features
     from taskgrasp_skill.skill import _affords, _usable
     from taskgrasp_skill.train import HandModels
 
@@ -109,28 +114,40 @@ def rescore(episodes: list[dict], robot: str, models_dir: str) -> list[dict]:
             if not r["held"]:
                 continue
             f = {k: v if isinstance(v, str) else np.asarray(v, dtype=float) for k, v in r["features"].items()}
+            if "fingertips" in r:  # the extra features of networks that see them (older files lack the hand)
+                f |= extra_features(f["size"], [c[:3] for c in r["contacts"]], r["fingertips"])
             r["affordance"] = sum(w * _affords(nets[t], f) for t, w in weights.items())
             r["log_score"] = float(main.log_joint(_usable(main, f), target_state=1))
     return out
 
 
-def _choose(rows: list[dict], rule: str) -> dict | None:
+def _choose(rows: list[dict], rule: str, robot: str = "sdh") -> dict | None:
     """The grasp a choice rule takes among one episode's rehearsed grasps (None: none held).
 
     "skill" and "all" replay the skill's own `selection_order` on the rehearsed values (rows wrapped as its
-    grasps), so the replay follows the shipped rule and its constants.
+    grasps), so the replay follows the shipped rule and its constants. "skill" tries what the skill would:
+    the check's choice and the next grasps of the hand's default pool (`REHEARSAL_DEFAULTS`) in the check's
+    order, on the check's values as recorded (`--models` rescores only the rehearsals).
     """
     from types import SimpleNamespace
 
-    from taskgrasp_skill.skill import REHEARSE, selection_order
+    from taskgrasp_skill.skill import REHEARSAL_DEFAULTS, selection_order
+
+    def order(pool, rehearsed):
+        grasps = [SimpleNamespace(row=r, quality=r["quality"], affordance=r["check_affordance"],
+                                  full_log_score=r["check_log_score"], rehearsed=SimpleNamespace(
+                                      affordance=r.get("affordance"), full_log_score=r.get("log_score")))
+                  for r in pool]
+        return [g.row for g in selection_order(grasps, rehearsed=rehearsed)]
 
     def first(pool):
-        grasps = [SimpleNamespace(row=r, quality=r["quality"], rehearsed=SimpleNamespace(
-            affordance=r["affordance"], full_log_score=r["log_score"])) for r in pool]
-        return selection_order(grasps, rehearsed=True)[0].row
+        return order(pool, rehearsed=True)[0]
 
-    if rule == "skill":  # the shipped rule: the check's choice and its next REHEARSE - 1 stable grasps rehearsed
-        tried = sorted((r for r in rows if r["check_rank"] is not None), key=lambda r: r["check_rank"])[:REHEARSE]
+    if rule == "skill":  # the shipped rule: the check's choice and its runners-up in the hand's pool
+        n, pool_kind = REHEARSAL_DEFAULTS[robot]
+        chosen = [r for r in rows if r["chosen_by_check"]]
+        pool = [r for r in rows if not r["chosen_by_check"] and (r["check_held"] or pool_kind == "closed")]
+        tried = (chosen + order(pool, rehearsed=False) if pool else chosen)[:n]
         held = [r for r in tried if r["held"]]
         return first(held) if held else (tried[0] if tried else None)
     held = [r for r in rows if r["held"]]
@@ -141,7 +158,7 @@ def _choose(rows: list[dict], rule: str) -> dict | None:
     raise ValueError(rule)
 
 
-def report(episodes: list[dict]) -> None:
+def report(episodes: list[dict], robot: str = "sdh") -> None:
     """Per true task: episodes, ceiling (any rehearsed grasp affords), and each rule's successes."""
     rules = ("skill", "all", "affordance")
     tasks = sorted({e["task"] for e in episodes})
@@ -151,7 +168,7 @@ def report(episodes: list[dict]) -> None:
         ceiling = sum(any(r.get("affords") for r in e["grasps"]) for e in es)
         wins = []
         for rule in rules:
-            picks = [_choose(e["grasps"], rule) for e in es]
+            picks = [_choose(e["grasps"], rule, robot) for e in es]
             wins.append(sum(bool(p and p.get("affords")) for p in picks))
         print(f"{task or 'all':<13} {len(es):>8} {ceiling:>8} " + " ".join(f"{w:>10}" for w in wins))
 
@@ -175,7 +192,7 @@ def main() -> None:
             episodes, robot = run["episodes"], run["robot"]
         except (OSError, ValueError, KeyError) as exc:
             raise SystemExit(f"cannot read probe file {args.from_json}: {exc}") from exc
-        report(rescore(episodes, robot, args.models) if args.models else episodes)
+        report(rescore(episodes, robot, args.models) if args.models else episodes, robot)
         return
     if args.models:
         ap.error("--models only rescores a recorded run (--from-json)")
@@ -187,7 +204,7 @@ def main() -> None:
     with ProcessPoolExecutor(args.workers) as pool:
         jobs = pool.map(_probe, [(args.robot, s, args.tasks, args.max_grasps) for s in seeds])
         episodes = [e for e in tqdm(jobs, total=len(seeds), desc=f"rehearse {args.robot}") if e is not None]
-    report(episodes)
+    report(episodes, args.robot)
     if args.json:
         atomic_write_text(args.json, json.dumps({"robot": args.robot, "episodes": episodes}, indent=1, default=float))
 

@@ -15,6 +15,8 @@ def _train(args: argparse.Namespace) -> int:
     hands = ("human", "armar", "sdh") if "all" in args.hand else tuple(args.hand)
     share = args.robot_same_class_negatives
     share = {} if share is None else {"robot_same_class_negatives": share}
+    if args.robot_extra_features is not None:
+        share["robot_extra_features"] = tuple(args.robot_extra_features)
     manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, **share)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
@@ -90,6 +92,8 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot-same-class-negatives", type=float, default=None, metavar="SHARE",
                    help="share of a robot hand's negatives drawn from the classes that afford the task "
                         "(default: half; the human hand's are drawn uniformly)")
+    p.add_argument("--robot-extra-features", nargs="*", default=None, choices=("sdh", "armar"), metavar="HAND",
+                   help="robot hands whose networks also see rcoc and zspan (default: sdh; none given: neither)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

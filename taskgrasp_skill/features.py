@@ -17,6 +17,13 @@ O (object), A (action), C (constraint) features of one object-grasp configuratio
                  decomposition) farther than FVOL_RADIUS from every hand-object contact point.
 - `coc`   C  3   centre of the contact points in the object frame (metres).
 - `gbvl`  C  1   grasped part volume: the summed volume of the semantic parts in contact / object volume.
+
+Two more constraint features, not in Fig. 9, are derived from the same contacts and fingertips for the robot
+hands' networks (EXTRA_FEATURES, `extra_features`):
+
+- `rcoc`  C  3   the centre of contacts over the bounding-box dimensions (the object's own scale).
+- `zspan` C  2   the lowest and highest hand point (contacts and fingertips) along the object's z axis, over
+                 its half-height (+1: level with the top, e.g. a mug's rim).
 """
 
 from __future__ import annotations
@@ -64,14 +71,41 @@ def features_for(dof: int) -> tuple[Feature, ...]:
     )
 
 
+# Beyond Fig. 9: where the hand is on the object in the object's own scale, for the robot hands' networks
+# only (`train.ROBOT_EXTRA_FEATURES`). The tutor's mug and bottle rules split at a fraction of the object's
+# height (held low for dish washing, at the middle or above for pouring) and ask that no fingertip reach the
+# rim; coc in metres puts a small and a large mug's halves in the same SOM states, and no Fig. 9 feature
+# records how far the fingers reach. Over every grasp the SDH rehearses on seeds 1000-1099, its networks with
+# these two features choose an affording one in 86 episodes, against 77-79 without (even gradient-boosted
+# trees on the Fig. 9 features: 78-81); docs/loop_findings.md, "Where the hand is on the object".
+EXTRA_FEATURES = (
+    Feature("rcoc", "C", 3, "centre of contacts over the bounding-box dimensions (object frame)"),
+    Feature("zspan", "C", 2, "lowest and highest hand point (contacts, fingertips) along the object's z, "
+                             "over its half-height"),
+)
+
+
+def extra_features(size: np.ndarray, contact_points: np.ndarray, fingertips: np.ndarray) -> dict[str, np.ndarray]:
+    """The EXTRA_FEATURES of a grasp from the object's size and the hand's contacts and fingertips (object frame)."""
+    size = np.asarray(size, dtype=float).reshape(3)
+    pts = np.asarray(contact_points, dtype=float).reshape(-1, 3)
+    hand = np.vstack([pts, np.asarray(fingertips, dtype=float).reshape(-1, 3)])
+    if not len(hand):
+        raise DimensionError("a grasp's extra features need at least one contact or fingertip")
+    coc = pts.mean(axis=0) if len(pts) else np.zeros(3)
+    half_height = 0.5 * size[2]
+    return {"rcoc": coc / size, "zspan": np.array([hand[:, 2].min(), hand[:, 2].max()]) / half_height}
+
+
 FEATURE_NAMES = tuple(f.name for f in features_for(1))
+EXTRA_FEATURE_NAMES = tuple(f.name for f in EXTRA_FEATURES)
 CONSTRAINT_FEATURES = tuple(f.name for f in features_for(1) if f.group == "C")
 
 
 def feature(name: str, dof: int) -> Feature:
-    """The feature called `name` for a hand with `dof` joints."""
-    check_name("feature", name, FEATURE_NAMES)
-    return next(f for f in features_for(dof) if f.name == name)
+    """The feature called `name` (Fig. 9 or extra) for a hand with `dof` joints."""
+    check_name("feature", name, FEATURE_NAMES + EXTRA_FEATURE_NAMES)
+    return next(f for f in features_for(dof) + EXTRA_FEATURES if f.name == name)
 
 
 def canonical_quaternion(q: np.ndarray) -> np.ndarray:

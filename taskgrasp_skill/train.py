@@ -13,7 +13,8 @@ those are the demonstrations of the imitation loop. `train_models` writes
     OUT/<hand>/select/<task>/         the task's network over its selected features (Fig. 8, experiments)
     OUT/<hand>/full/<task>/           the task's network over all Fig. 9 features (the skill: goal
                                       inference, p(o | t) and p(a | o, t) need variables that feature
-                                      selection may have pruned)
+                                      selection may have pruned); a robot hand's also over the
+                                      EXTRA_FEATURES (the hands in ROBOT_EXTRA_FEATURES)
     OUT/demos.json                    held-out human grasps per task, for the imitation environment
 """
 
@@ -33,9 +34,9 @@ from taskgrasp_skill.bn import TaskNetwork, Variable
 from taskgrasp_skill.database import balanced_dataset, feature_variables, load_table, table_features
 from taskgrasp_skill.database.schema import row_to_record, task_column
 from taskgrasp_skill.database.storage import hand_dir, read_metadata
-from taskgrasp_skill.exceptions import CorruptFileError, check_name
-from taskgrasp_skill.features import TASKS
-from taskgrasp_skill.hands import HAND_NAMES
+from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
+from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, EXTRA_FEATURES, TASKS
+from taskgrasp_skill.hands import HAND_NAMES, ROBOT_HAND_NAMES
 from taskgrasp_skill.io import atomic_write_text
 from taskgrasp_skill.selection import select_features
 from taskgrasp_skill.validation import check_share
@@ -52,6 +53,20 @@ MAX_DEMOS_PER_TASK = 80
 # success on seeds 1000 / 2000 / 3000-3099: SDH 67 / 55 / 65% -> 71 / 65 / 69%, Armar 73 / 69 / 74% ->
 # 71 / 66 / 71%. The same for BN^H cost goal inference (98% -> 83%).
 ROBOT_SAME_CLASS_NEGATIVES = 0.5
+# The robot hands whose full networks (the skill's grasp choice) also see where the hand is on the object in
+# the object's own scale (`features.EXTRA_FEATURES`), each a child of T and of the class: BIC hill climbing
+# alone joined T to neither (a 2-D feature's states cost more parameters than they gain on the few grasps of
+# one class), and T must condition them for p(T | o, a, c) to rank grasps of one object by them. The SDH's
+# networks so, with the closed-grasp rehearsal pool, chose an affording pouring grasp of the upturned mug in
+# 13 of 14 episodes instead of 6 (seeds 1000-1099); the Armar-like hand's lost dish washing with them (18 ->
+# 13 of 19 successes), so its networks stay on Fig. 9 (docs/loop_findings.md, "Where the hand is on the
+# object"). The human hand's networks and the `select` networks of the paper's experiments stay on Fig. 9.
+ROBOT_EXTRA_FEATURES = ("sdh",)
+
+
+def extra_arcs(extra: bool, target: str = "T") -> list[tuple[str, str]]:
+    """The mandatory arcs of a network with the extra features: target -> f and obcl -> f for each."""
+    return [(p, f.name) for f in EXTRA_FEATURES for p in (target, "obcl")] if extra else []
 
 
 # The libraries whose numerics decide a trained model, recorded in the manifest: contact simulation amplifies
@@ -110,13 +125,14 @@ def select_task_features(features: dict[str, np.ndarray], hand: str, seed: int =
 
 
 def train_task_network(features: dict[str, np.ndarray], hand: str, selected: Sequence[str] | None = None,
-                       seed: int = 0) -> TaskNetwork:
-    """A TaskNetwork over the selected features (all of Fig. 9 if None) and the binary task T."""
-    variables = feature_variables(hand, target="T")
+                       seed: int = 0, extra: bool = False) -> TaskNetwork:
+    """A TaskNetwork over the selected features (all of Fig. 9 if None; and the EXTRA_FEATURES, children of T
+    and the class, if `extra`) and the binary task T."""
+    variables = feature_variables(hand, target="T", extra=extra)
     keep = set(selected) if selected is not None else {v.name for v in variables}
     chosen = [v for v in variables if v.name in keep or v.name == "T"]
     table = {v.name: features[v.name] for v in chosen}
-    return TaskNetwork(chosen, "T", random_state=seed).fit(table)
+    return TaskNetwork(chosen, "T", random_state=seed, mandatory=extra_arcs(extra)).fit(table)
 
 
 @dataclass
@@ -200,18 +216,28 @@ def _exact_tutor(db_dir: str | Path, hand: str, tasks: Sequence[str]):
 
 def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] = HAND_NAMES,
                  tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True,
-                 robot_same_class_negatives: float = ROBOT_SAME_CLASS_NEGATIVES) -> dict:
+                 robot_same_class_negatives: float = ROBOT_SAME_CLASS_NEGATIVES,
+                 robot_extra_features: Sequence[str] = ROBOT_EXTRA_FEATURES) -> dict:
     """Train every (hand, task) network from the database and write them with a manifest; returns it.
 
     `robot_same_class_negatives`: the share of each robot-hand task's negatives drawn from the classes that
     afford the task (`balanced_dataset(same_class_negatives=)`); the human hand's are drawn uniformly.
+    `robot_extra_features`: the robot hands whose full networks also see `features.EXTRA_FEATURES`.
+    Training into a folder that holds other hands' models keeps them and their manifest entries.
     """
+    if isinstance(robot_extra_features, str) or not all(isinstance(h, str) for h in robot_extra_features):
+        raise InvalidInputError(f"robot_extra_features must be a sequence of robot hand names; got "
+                                f"{robot_extra_features!r}")
+    for h in robot_extra_features:
+        check_name("robot hand", h, ROBOT_HAND_NAMES)
     for h in hands:
         check_name("hand", h, HAND_NAMES)
     robot_same_class_negatives = check_share(robot_same_class_negatives, "robot_same_class_negatives")
     out_dir = Path(out_dir)
-    manifest: dict = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(),
-                      "robot_same_class_negatives": robot_same_class_negatives, "hands": {}}
+    settings = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(),
+                "robot_same_class_negatives": robot_same_class_negatives,
+                "robot_extra_features": sorted(set(robot_extra_features))}
+    manifest: dict = {**settings, "hands": _kept_hands(out_dir, hands)}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
     for hand in hands:
         table = load_table(db_dir, hand, stable_only=True, labelled_only=True)
@@ -225,10 +251,11 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
         for task in tasks:
             bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample",
                                    same_class_negatives=0.0 if hand == "human" else robot_same_class_negatives)
-            feats = table_features(bal, hand, task)
+            extra = hand in robot_extra_features
+            feats = table_features(bal, hand, task, extra=extra)
             selected = select_task_features(feats, hand, seed=seed)
             models.networks[task] = train_task_network(feats, hand, selected, seed=seed)
-            full.networks[task] = train_task_network(feats, hand, None, seed=seed)
+            full.networks[task] = train_task_network(feats, hand, None, seed=seed, extra=extra)
             entry["tasks"][task] = {"n": int(len(bal)), "selected": selected,
                                     "arcs": [list(a) for a in models.networks[task].arcs],
                                     "full_arcs": [list(a) for a in full.networks[task].arcs]}
@@ -239,10 +266,26 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
             demos = _demo_entries(table.filter(pa.array(hold)), tasks, seed, _exact_tutor(db_dir, hand, tasks))
             atomic_write_text(out_dir / DEMOS, json.dumps(demos))
             entry["n_demos"] = len(demos)
-        manifest["hands"][hand] = entry
+        entry["extra_features"] = list(EXTRA_FEATURE_NAMES) if hand in robot_extra_features else []
+        manifest["hands"][hand] = entry | {"settings": settings}
     bar.close()
     atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1))
     return manifest
+
+
+def _kept_hands(out_dir: Path, hands: Sequence[str]) -> dict:
+    """The manifest entries of the hands a models folder holds and this training leaves alone, each with the
+    settings it was trained with (so a folder can mix, say, retrained robot networks with earlier human ones)."""
+    path = out_dir / MANIFEST
+    if not path.exists():
+        return {}
+    try:
+        old = json.loads(path.read_text())
+        entries = old["hands"]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise CorruptFileError(f"{path.name} in the models folder cannot be read: {exc}") from exc
+    top = {k: v for k, v in old.items() if k != "hands"}
+    return {h: {"settings": top} | e for h, e in entries.items() if h not in hands}
 
 
 def load_demos(models_dir: str | Path) -> list:

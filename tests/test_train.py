@@ -11,6 +11,7 @@ import pytest
 
 from taskgrasp_skill.bn import TaskNetwork, Variable
 from taskgrasp_skill.database import generate
+from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, UnknownNameError
 from taskgrasp_skill.train import HandModels, held_out, load_demos, train_models
 
 
@@ -78,3 +79,42 @@ def test_log_joint_equals_enumeration_of_the_joint():
             assert net.log_joint({"B": bv}, target_state=tv) == pytest.approx(expect, abs=1e-9)
     # with continuous-free evidence the log-scale offset is zero; a missing value is marginalised
     assert net.log_joint({"B": None}, target_state=1) == pytest.approx(np.log(joint[1].sum()), abs=1e-9)
+
+
+def test_robot_full_networks_see_the_extra_features_as_children_of_t_and_the_class(small_db, tmp_path):
+    manifest = train_models(small_db, tmp_path / "m", hands=["sdh"], seed=0, progress=False,
+                            robot_extra_features=("sdh",))
+    assert manifest["robot_extra_features"] == ["sdh"]
+    assert manifest["hands"]["sdh"]["extra_features"] == ["rcoc", "zspan"]
+    full = HandModels.load(tmp_path / "m" / "sdh" / "full", "sdh")
+    select = HandModels.load(tmp_path / "m" / "sdh" / "select", "sdh")
+    for task, net in full.networks.items():
+        for f in ("rcoc", "zspan"):
+            assert ("T", f) in net.arcs and ("obcl", f) in net.arcs, (task, f)
+        assert not {"rcoc", "zspan"} & set(select.networks[task].variables_)  # the paper's networks: Fig. 9
+    plain = train_models(small_db, tmp_path / "p", hands=["sdh"], seed=0, progress=False,
+                         robot_extra_features=("armar",))  # another hand's choice leaves the SDH's on Fig. 9
+    assert plain["hands"]["sdh"]["extra_features"] == []
+    for net in HandModels.load(tmp_path / "p" / "sdh" / "full", "sdh").networks.values():
+        assert not {"rcoc", "zspan"} & set(net.variables_)
+    with pytest.raises(InvalidInputError, match="robot_extra_features"):
+        train_models(small_db, tmp_path / "x", hands=["sdh"], robot_extra_features="sdh", progress=False)
+    with pytest.raises(UnknownNameError, match="human"):
+        train_models(small_db, tmp_path / "x", hands=["sdh"], robot_extra_features=("human",), progress=False)
+
+
+def test_training_some_hands_keeps_the_other_hands_entries(small_db, tmp_path):
+    """A models folder may mix hands trained at different times; each entry says what it was trained with."""
+    out = tmp_path / "m"
+    out.mkdir()
+    earlier = {"seed": 7, "libraries": {"numpy": "0"}, "hands": {"human": {"n_train": 5, "tasks": {}},
+                                                                  "sdh": {"n_train": 1, "tasks": {}}}}
+    (out / "manifest.json").write_text(json.dumps(earlier))
+    manifest = train_models(small_db, out, hands=["sdh"], seed=0, progress=False)
+    kept = {"n_train": 5, "tasks": {}, "settings": {"seed": 7, "libraries": {"numpy": "0"}}}
+    assert manifest["hands"]["human"] == kept
+    assert manifest["hands"]["sdh"]["n_train"] > 1 and manifest["hands"]["sdh"]["settings"]["seed"] == 0
+    assert json.loads((out / "manifest.json").read_text()) == manifest
+    (out / "manifest.json").write_text("{not json")
+    with pytest.raises(CorruptFileError, match="manifest.json"):
+        train_models(small_db, out, hands=["sdh"], progress=False)

@@ -30,7 +30,7 @@ import pyarrow.parquet as pq
 
 from taskgrasp_skill.envs.objects import OBJECT_CLASSES
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
-from taskgrasp_skill.features import features_for
+from taskgrasp_skill.features import EXTRA_FEATURES, extra_features, features_for
 from taskgrasp_skill.hands import HAND_NAMES, get_hand
 from taskgrasp_skill.io import atomic_write_bytes, atomic_write_text
 from taskgrasp_skill.trials import STATUSES, GraspRecord, TrialConfig
@@ -415,10 +415,12 @@ def _matrix(column: pa.ChunkedArray, dim: int, name: str) -> np.ndarray:
     return arr.flatten().to_numpy(zero_copy_only=False).astype(np.float64).reshape(-1, dim)
 
 
-def table_features(table: pa.Table, hand: str, task: str | None = None, target: str = "T") -> dict[str, np.ndarray]:
+def table_features(table: pa.Table, hand: str, task: str | None = None, target: str = "T",
+                   extra: bool = False) -> dict[str, np.ndarray]:
     """Fig. 9 feature columns of a database table in `TaskNetwork.fit` form (+ `target` 0/1 if `task`).
 
-    obcl is an (N,) array of class names; every continuous feature an (N, dim) float64 array.
+    obcl is an (N,) array of class names; every continuous feature an (N, dim) float64 array. With `extra`,
+    also the EXTRA_FEATURES, derived from the stored contacts and fingertips (so any database has them).
     """
     check_name("hand", hand, HAND_NAMES)
     out: dict[str, np.ndarray] = {}
@@ -431,6 +433,13 @@ def table_features(table: pa.Table, hand: str, task: str | None = None, target: 
             out[f.name] = np.asarray(col.to_pylist(), dtype=str)
         else:
             out[f.name] = _matrix(col, f.dim, f.name)
+    if extra:
+        for name in ("contacts", "fingertips"):
+            check_name("column", name, table.column_names)
+        rows = [extra_features(size, [c["pos"] for c in contacts or ()], tips or ()) for size, contacts, tips in
+                zip(out["size"], table.column("contacts").to_pylist(), table.column("fingertips").to_pylist())]
+        for f in EXTRA_FEATURES:
+            out[f.name] = np.array([r[f.name] for r in rows], dtype=np.float64).reshape(len(rows), f.dim)
     if task is not None:
         if target in out:
             raise InvalidInputError(f"target name {target!r} collides with a feature")
@@ -450,12 +459,13 @@ def load_features(db_dir: str | os.PathLike, hand: str, task: str | None = None,
                           target)
 
 
-def feature_variables(hand: str, target: str | None = "T") -> list:
-    """The `bn.Variable`s of `hand`'s Fig. 9 features (+ a binary target (0, 1) named `target`)."""
+def feature_variables(hand: str, target: str | None = "T", extra: bool = False) -> list:
+    """The `bn.Variable`s of `hand`'s Fig. 9 features (and EXTRA_FEATURES if `extra`; + a binary target (0, 1)
+    named `target`)."""
     from taskgrasp_skill.bn import Variable
 
     out = []
-    for f in features_for(get_hand(hand).dof):
+    for f in features_for(get_hand(hand).dof) + (EXTRA_FEATURES if extra else ()):
         out.append(Variable.discrete(f.name, OBJECT_CLASSES) if f.discrete else Variable.continuous(f.name, f.dim))
     if target is not None:
         out.append(Variable.discrete(target, (0, 1)))
