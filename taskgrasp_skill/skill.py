@@ -36,7 +36,7 @@ from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld
 from taskgrasp_skill.envs.objects import ObjectInstance
 from taskgrasp_skill.envs.transforms import invert, transform_points
 from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, SimulationError, UnknownNameError, check_name
-from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, features_for
+from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, extra_features, features_for
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
 from taskgrasp_skill.kinematics import ArmKinematics, IKResult
 from taskgrasp_skill.planner import GraspHypothesis, check_face_points, plan_grasps, start_distance
@@ -52,6 +52,13 @@ LIFT_HELD = 0.05  # metres the object must rise with the hand for a grasp to cou
 # first version, 8 did no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%), nor later (SDH 75%
 # against 77%, Armar 76% against 78%).
 REHEARSE = 4
+# Per robot hand, the default (rehearse, rehearse_pool). The SDH's check refuses many grasps the arm holds
+# (its weld shoves the object, docs/loop_findings.md "Every reachable grasp tried with the robot"), and its
+# networks see where the hand is on the object (train.ROBOT_EXTRA_FEATURES): trying eight from every closed
+# grasp, task success went 77% -> 86% on seeds 1000-1099 (2000-2099: 66% -> 74%, 3000-3099: 68% -> 80%). The
+# Armar-like hand's stayed at 78% with eight closed grasps, at 9.0 s per episode against 5.8 s, so it keeps
+# four stable ones.
+REHEARSAL_DEFAULTS = {"sdh": (8, "closed"), "armar": (REHEARSE, "stable")}
 AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
@@ -61,6 +68,10 @@ MIN_GOAL_WEIGHT = 0.02
 # How the robot acts on p(task | demonstration): 'map' plans for the most probable task alone (the paper);
 # 'bayes' picks the object and grasp of highest expected affordance under the whole distribution.
 DECISIONS = ("map", "bayes")
+# Which simulated grasps the rehearsal may try besides the check's choice: those the check held ("stable"),
+# or every one it closed on the object ("closed"): the check's weld shoves and drops grasps the compliant
+# arm holds (docs/loop_findings.md, "Every reachable grasp tried with the robot").
+REHEARSE_POOLS = ("stable", "closed")
 
 
 def _usable(net, evidence: Mapping) -> dict:
@@ -187,7 +198,7 @@ class GraspChoice:
     full_log_score: float = -np.inf  # log p(o, a, c, T = 1) with the simulated grasp's features
     affordance: float = -1.0  # p(T = 1 | o, a, c) with the simulated grasp's features (-1: not simulated)
     quality: float = 0.0  # fraction of six perturbation pushes the simulated grasp survives
-    features: dict | None = None  # the simulated grasp's Fig. 9 features
+    features: dict | None = None  # the simulated grasp's features (Fig. 9 and EXTRA_FEATURES)
     task_log_scores: dict | None = None  # log p(o, a, T_t = 1) per task when serving a goal distribution
     simulated: SimulatedGrasp | None = None  # where the simulated close settled (what the features describe)
     rehearsed: Rehearsal | None = None  # the grasp tried with the robot before the choice (None: not tried)
@@ -224,7 +235,9 @@ def observe_grasp(world: RehearsalWorld, hand, candidate: Candidate, object_T_pa
     object_T_palm = object_T_world @ world.robot_palm_pose()
     features = compute_features(candidate.instance, hand, contacts, object_T_palm, object_T_palm_planned,
                                 world.finger_q(), samples)
-    return ObservedGrasp(contacts, object_T_palm, transform_points(object_T_world, world.robot_fingertips()), features)
+    fingertips = transform_points(object_T_world, world.robot_fingertips())
+    features |= extra_features(candidate.instance.size, [c.pos for c in contacts], fingertips)
+    return ObservedGrasp(contacts, object_T_palm, fingertips, features)
 
 
 def selection_order(grasps: list[GraspChoice], rehearsed: bool = False) -> list[GraspChoice]:
@@ -274,7 +287,8 @@ class TaskGraspSkill:
         decision: str = "bayes",
         check_advance: float | None = None,
         face_points: tuple[float, ...] = (0.0,),
-        rehearse: int = REHEARSE,
+        rehearse: int | None = None,
+        rehearse_pool: str | None = None,
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         # rehearse: how many of the best simulated grasps are tried with the robot itself in the world's physics
@@ -282,7 +296,11 @@ class TaskGraspSkill:
         # check's floating hand closes on a weld, the arm is compliant: its palm stops millimetres short, and
         # on the boundary of a rule (a contact centre a sixth of the height below the middle) that is a
         # different grasp. 0, or a world without `rehearsal`, chooses on the check alone.
-        self.rehearse = check_rehearse(rehearse)
+        # None: the hand's REHEARSAL_DEFAULTS
+        default_rehearse, default_pool = REHEARSAL_DEFAULTS[robot_hand]
+        self.rehearse = check_rehearse(default_rehearse if rehearse is None else rehearse)
+        self.rehearse_pool = default_pool if rehearse_pool is None else rehearse_pool
+        check_name("rehearsal pool", self.rehearse_pool, REHEARSE_POOLS)
         # face_points: the planner's aim points along each face (planner.plan_grasps); the face centres alone by
         # default, as the database's. A mug lying on its side is grasped low only from points towards its base
         # (with (0, 0.85) the SDH finds an affording dish-washing grasp in 18 of 19 episodes, 8 without)
@@ -651,6 +669,7 @@ class TaskGraspSkill:
             object_T_palm = object_T_world @ sim.palm_pose()
             feats = compute_features(obj, self.hand, contacts, object_T_palm, g.object_T_palm, sim.finger_q(), samples)
             g.simulated = SimulatedGrasp(contacts, object_T_palm, transform_points(object_T_world, sim.fingertips()))
+            feats |= extra_features(obj.size, [c.pos for c in contacts], g.simulated.fingertips)
             # on its riser the object is free: a close that shoves it (it started at the origin) would, on the
             # robot, push it off the support, as the arm is less stiff than the simulated hand's weld
             shoved = float(np.linalg.norm(sim.object_pose()[:3, 3])) > MAX_SHOVE
@@ -694,12 +713,14 @@ class TaskGraspSkill:
 
     def choose_by_rehearsal(self, world: RehearsalWorld, candidate: Candidate, ranked: list[GraspChoice],
                             chosen: GraspChoice, task: "str | Mapping[str, float] | GoalEstimate") -> GraspChoice:
-        """The grasp to execute after trying the check's choice and the next `rehearse - 1` stable grasps in the
-        choice rule's order (`selection_order`) with the robot: among those the robot held, the same rule on
-        the rehearsed grasps' features; the check's choice if the robot held none."""
+        """The grasp to execute after trying the check's choice and the next `rehearse - 1` grasps of the pool
+        (`rehearse_pool`: those the check held, or every one it closed) in the choice rule's order
+        (`selection_order`) with the robot: among those the robot held, the same rule on the rehearsed grasps'
+        features; the check's choice if the robot held none."""
         weights = self.task_weights(task)
-        stable = [g for g in ranked if g.feasible and g.stable and g is not chosen]
-        others = selection_order(stable) if stable else []
+        closed = self.rehearse_pool == "closed"
+        pool = [g for g in ranked if g.feasible and g is not chosen and (g.stable or closed and g.features is not None)]
+        others = selection_order(pool) if pool else []
         samples = volume_samples(candidate.instance)
         tried = [chosen] + others[: self.rehearse - 1]
         for g in tried:

@@ -91,9 +91,11 @@ def test_bad_input_is_refused(tmp_path):
     for bad in (-0.01, 0.2, float("nan"), "1cm", True):
         with pytest.raises(InvalidInputError, match="check_advance"):
             TaskGraspSkill("sdh", MODELS, check_advance=bad)
-    for bad in (-1, 2.0, "4", True, None):
+    for bad in (-1, 2.0, "4", True):
         with pytest.raises(InvalidInputError, match="rehearse"):
             TaskGraspSkill("sdh", MODELS, rehearse=bad)
+    with pytest.raises(UnknownNameError, match="rehearsal pool"):
+        TaskGraspSkill("sdh", MODELS, rehearse_pool="all")
     for bad in ((), (1.0,), (-0.2,), (float("nan"),), ("low",), 0.5):
         with pytest.raises(InvalidInputError, match="face_points"):
             TaskGraspSkill("sdh", MODELS, face_points=bad)
@@ -448,6 +450,12 @@ def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
                               fingertips=(object_T_world @ np.c_[tips, np.ones(len(tips))].T).T[:, :3])
             rec.features = compute_features(obj, skill.hand, contacts, rec.object_T_palm, g.object_T_palm,
                                             world.finger_q(), samples)
+            # the extra features the robot networks score, from the same close's contacts and fingertips
+            pts = np.array([c.pos for c in contacts])
+            z = np.r_[pts[:, 2], rec.fingertips[:, 2]]
+            np.testing.assert_allclose(g.features["rcoc"], pts.mean(axis=0) / obj.size, atol=1e-9)
+            np.testing.assert_allclose(g.features["zspan"], np.array([z.min(), z.max()]) / (obj.size[2] / 2),
+                                       atol=1e-9)
             verdicts[id(g)] = bool(tutor(rec)[out.true_task])
             expected += verdicts[id(g)]
         assert out.affording_simulated == expected
@@ -610,15 +618,17 @@ def test_a_rehearsal_step_is_robosuites_step_bit_for_bit(hand):
     twin.close()
 
 
-def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch):
-    """The check's choice and the next rehearse - 1 stable grasps by affordance are tried; among those the
-    robot held, the highest rehearsed affordance wins (ties by robustness, then log p); none held: the
-    check's choice. Checked against a brute-force pick over fake rehearsals."""
+@pytest.mark.parametrize("pool", ["stable", "closed"])
+def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch, pool):
+    """The check's choice and the next rehearse - 1 grasps of the pool (stable in the check, or every one it
+    closed) by affordance are tried; among those the robot held, the highest rehearsed affordance wins (ties
+    by robustness, then log p); none held: the check's choice. Checked against a brute-force pick over fake
+    rehearsals."""
     from taskgrasp_skill import skill as skill_module
     from taskgrasp_skill.skill import GraspChoice, Rehearsal
 
     rng = np.random.default_rng(4)
-    sk = TaskGraspSkill("sdh", MODELS, rehearse=3)
+    sk = TaskGraspSkill("sdh", MODELS, rehearse=3, rehearse_pool=pool)
     tried = []
 
     def fake_rehearse(self, world, candidate, g, weights, samples):
@@ -634,14 +644,16 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
     for trial in range(20):
         ranked = [GraspChoice(None, np.eye(4), 0.0, 0.0, feasible=bool(rng.random() < 0.8),
                               stable=bool(rng.random() < 0.7), affordance=float(rng.choice([0.9, 0.92, 0.6, 0.3])),
-                              quality=float(rng.choice([0.5, 1.0])), full_log_score=float(rng.normal(30, 5)))
+                              quality=float(rng.choice([0.5, 1.0])), full_log_score=float(rng.normal(30, 5)),
+                              features={"obcl": "mug"} if rng.random() < 0.7 else None)  # None: closed on nothing
                   for _ in range(8)]
         chosen = ranked[int(rng.integers(6))]
         tried.clear()
         best = sk.choose_by_rehearsal(env, cand, ranked, chosen, "handover")
         # the check's order, by brute force: its near-best (within the tie window) most robust, then most
         # typical first, then the rest by affordance
-        stable = [g for g in ranked if g.feasible and g.stable and g is not chosen]
+        stable = [g for g in ranked if g.feasible and g is not chosen
+                  and (g.stable or pool == "closed" and g.features is not None)]
         if stable:
             top = max(g.affordance for g in stable)
             key = lambda g: (g.affordance < top - skill_module.AFFORDANCE_TIE,  # noqa: E731
