@@ -10,7 +10,7 @@ and robosuite floor).
 
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
         [--seed 1000] [--models DIR] [--upside-down [CLASS ...]] [--on-side CLASS ...] [--face-points F ...]
-        [--check-advance M] [--rehearse K] [--rehearse-pool {stable,closed}]
+        [--check-advance M] [--rehearse K] [--rehearse-pool {stable,closed}] [--decision {bayes,map}]
 
 The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
 given: all upright), `--on-side` (the classes lying on their side on rails; they leave the upside-down
@@ -82,6 +82,8 @@ def main() -> None:
                     help="grasps tried with the robot before the choice (default: the skill's; 0: none)")
     ap.add_argument("--rehearse-pool", choices=("stable", "closed"), default=None,
                     help="the grasps the rehearsal may try: those the check held (default) or every one it closed")
+    ap.add_argument("--decision", choices=("bayes", "map"), default=None,
+                    help="serve the goal distribution (the skill's default) or t* alone")
     args = ap.parse_args()
     from taskgrasp_skill.envs.imitation import UPSIDE_DOWN, check_presentation
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
@@ -101,6 +103,8 @@ def main() -> None:
         skill_options["rehearse"] = check_rehearse(args.rehearse)
     if args.rehearse_pool is not None:
         skill_options["rehearse_pool"] = args.rehearse_pool
+    if args.decision is not None:
+        skill_options["decision"] = args.decision
 
     results = {}
     for robot in args.robots:
