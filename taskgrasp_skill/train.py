@@ -55,8 +55,8 @@ MAX_DEMOS_PER_TASK = 80
 ROBOT_SAME_CLASS_NEGATIVES = 0.5
 # The robot hands whose full networks (the skill's grasp choice) also see where the hand is on the object in
 # the object's own scale (`features.EXTRA_FEATURES`), each a child of T and of the class: BIC hill climbing
-# alone joined T to neither (a 2-D feature's states cost more parameters than they gain on the few grasps of
-# one class), and T must condition them for p(T | o, a, c) to rank grasps of one object by them. The SDH's
+# alone joined T to them in few networks (their states cost more parameters than they gain on the few grasps
+# of one class), and T must condition them for p(T | o, a, c) to rank grasps of one object by them. The SDH's
 # networks so, with the closed-grasp rehearsal pool, chose an affording pouring grasp of the upturned mug in
 # 13 of 14 episodes instead of 6 (seeds 1000-1099); the Armar-like hand's lost dish washing with them (18 ->
 # 13 of 19 successes), so its networks stay on Fig. 9 (docs/loop_findings.md, "Where the hand is on the
