@@ -83,7 +83,7 @@ def main() -> None:
     ap.add_argument("--rehearse-pool", choices=("stable", "closed"), default=None,
                     help="the grasps the rehearsal may try: those the check held (default) or every one it closed")
     ap.add_argument("--decision", choices=("bayes", "map"), default=None,
-                    help="serve the goal distribution (the skill's default) or t* alone")
+                    help="serve the goal distribution or t* alone (default: the hand's, skill.HAND_DEFAULTS)")
     args = ap.parse_args()
     from taskgrasp_skill.envs.imitation import UPSIDE_DOWN, check_presentation
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
@@ -148,7 +148,7 @@ def main() -> None:
 
         for r in results.values():
             r["options"] = {"scene": {k: list(v) for k, v in scene.items()},
-                            "skill": {k: v if isinstance(v, (int, float)) else list(v)
+                            "skill": {k: v if isinstance(v, (int, float, str)) else list(v)
                                       for k, v in skill_options.items()}}
         atomic_write_text(args.json, json.dumps(results, indent=1, default=float))
 

@@ -70,7 +70,7 @@ def _probe(args: tuple[str, int, list[str] | None, int]) -> dict | None:
         goal = skill.infer_goal()
         plan = skill.plan_episode(env, goal)
         cand = plan.object.candidate
-        weights = skill.task_weights(goal)
+        weights = skill.task_weights(skill.acting_target(goal))
         hand, tutor = get_hand(robot), Tutor(noise=None)
         samples = volume_samples(cand.instance)
         closed = [g for g in plan.grasps if g.feasible and g.features is not None]
@@ -126,12 +126,12 @@ def _choose(rows: list[dict], rule: str, robot: str = "sdh") -> dict | None:
 
     "skill" and "all" replay the skill's own `selection_order` on the rehearsed values (rows wrapped as its
     grasps), so the replay follows the shipped rule and its constants. "skill" tries what the skill would:
-    the check's choice and the next grasps of the hand's default pool (`REHEARSAL_DEFAULTS`) in the check's
+    the check's choice and the next grasps of the hand's default pool (`HAND_DEFAULTS`) in the check's
     order, on the check's values as recorded (`--models` rescores only the rehearsals).
     """
     from types import SimpleNamespace
 
-    from taskgrasp_skill.skill import REHEARSAL_DEFAULTS, selection_order
+    from taskgrasp_skill.skill import HAND_DEFAULTS, selection_order
 
     def order(pool, rehearsed):
         grasps = [SimpleNamespace(row=r, quality=r["quality"], affordance=r["check_affordance"],
@@ -144,7 +144,7 @@ def _choose(rows: list[dict], rule: str, robot: str = "sdh") -> dict | None:
         return order(pool, rehearsed=True)[0]
 
     if rule == "skill":  # the shipped rule: the check's choice and its runners-up in the hand's pool
-        n, pool_kind = REHEARSAL_DEFAULTS[robot]
+        n, pool_kind = HAND_DEFAULTS[robot].rehearse, HAND_DEFAULTS[robot].rehearse_pool
         chosen = [r for r in rows if r["chosen_by_check"]]
         pool = [r for r in rows if not r["chosen_by_check"] and (r["check_held"] or pool_kind == "closed")]
         tried = (chosen + order(pool, rehearsed=False) if pool else chosen)[:n]

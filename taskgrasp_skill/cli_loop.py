@@ -93,7 +93,7 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
                    help="share of a robot hand's negatives drawn from the classes that afford the task "
                         "(default: half; the human hand's are drawn uniformly)")
     p.add_argument("--robot-extra-features", nargs="*", default=None, choices=("sdh", "armar"), metavar="HAND",
-                   help="robot hands whose networks also see rcoc and zspan (default: sdh; none given: neither)")
+                   help="robot hands whose networks also see rcoc and zspan (default: both; none given: neither)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

@@ -7,10 +7,10 @@ The paper's Section VI-F as a plug-in for any agent:
     a*  = argmax_a p(a | o*, t*, BN^R)         select_grasp()    planner hypotheses, reachable, collision-free
     act(obs)                                   the arm and finger actions that execute a* (Pinocchio IK)
 
-With `decision="bayes"` (the default) `plan_episode` serves the whole goal distribution w = p(t | e)
+With `decision="bayes"` (the SDH's default) `plan_episode` serves the whole goal distribution w = p(t | e)
 instead of t* alone: o* = argmax_o sum_t w_t p(T_t = 1 | o) (expected affordance), and hypotheses are
-ranked and chosen by the w-weighted sums (`task_weights`); `decision="map"` is the paper's procedure above. Every select_*
-method takes a task name or such a distribution.
+ranked and chosen by the w-weighted sums (`task_weights`); `decision="map"` (the Armar-like hand's default,
+`HAND_DEFAULTS`) is the paper's procedure above. Every select_* method takes a task name or such a distribution.
 
 The skill talks to its world through a small interface (`SkillWorld`: the candidate objects and their
 poses, the arm's configuration and base pose, a collision query, the control period), which
@@ -52,13 +52,26 @@ LIFT_HELD = 0.05  # metres the object must rise with the hand for a grasp to cou
 # first version, 8 did no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%), nor later (SDH 75%
 # against 77%, Armar 76% against 78%).
 REHEARSE = 4
-# Per robot hand, the default (rehearse, rehearse_pool). The SDH's check refuses many grasps the arm holds
-# (its weld shoves the object, docs/loop_findings.md "Every reachable grasp tried with the robot"), and its
-# networks see where the hand is on the object (train.ROBOT_EXTRA_FEATURES): trying eight from every closed
-# grasp, task success went 77% -> 86% on seeds 1000-1099 (2000-2099: 66% -> 74%, 3000-3099: 68% -> 80%). The
-# Armar-like hand's stayed at 78% with eight closed grasps, at 9.0 s per episode against 5.8 s, so it keeps
-# four stable ones.
-REHEARSAL_DEFAULTS = {"sdh": (8, "closed"), "armar": (REHEARSE, "stable")}
+
+
+@dataclass(frozen=True)
+class HandDefaults:
+    """What the skill does for one robot hand unless told otherwise (each measured, docs/loop_findings.md)."""
+
+    rehearse: int  # grasps tried with the robot before the choice
+    rehearse_pool: str  # REHEARSE_POOLS: the grasps those may come from
+    decision: str  # DECISIONS: act on the goal distribution or on t* alone
+
+
+# Both hands' checks refuse many grasps their compliant arms hold (the weld shoves the object, "Every reachable
+# grasp tried with the robot"), and both hands' networks see where the hand is on the object
+# (train.ROBOT_EXTRA_FEATURES), so both try eight of every closed grasp. The SDH: 77% -> 86% on seeds
+# 1000-1099 (2000-2099: 66% -> 74%, 3000-3099: 68% -> 80%). The Armar-like hand's extra-feature networks
+# rank the upturned mug's pouring and dish-washing grasps by opposite height rules, and a mug demonstration's
+# goal distribution is near half each, so it acts on t* alone (the paper's procedure): 78% / 65% / 76% ->
+# 81% / 77% / 79%; under the mixture the same networks gave 74% on seeds 1000-1099. The SDH on t* alone:
+# seeds 2000-2099 72% against 74%, so it keeps the mixture.
+HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "bayes"), "armar": HandDefaults(8, "closed", "map")}
 AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
@@ -284,7 +297,7 @@ class TaskGraspSkill:
         n_simulated: int = 40,
         seed: int = 0,
         goal_networks: str = "full",
-        decision: str = "bayes",
+        decision: str | None = None,
         check_advance: float | None = None,
         face_points: tuple[float, ...] = (0.0,),
         rehearse: int | None = None,
@@ -296,10 +309,10 @@ class TaskGraspSkill:
         # check's floating hand closes on a weld, the arm is compliant: its palm stops millimetres short, and
         # on the boundary of a rule (a contact centre a sixth of the height below the middle) that is a
         # different grasp. 0, or a world without `rehearsal`, chooses on the check alone.
-        # None: the hand's REHEARSAL_DEFAULTS
-        default_rehearse, default_pool = REHEARSAL_DEFAULTS[robot_hand]
-        self.rehearse = check_rehearse(default_rehearse if rehearse is None else rehearse)
-        self.rehearse_pool = default_pool if rehearse_pool is None else rehearse_pool
+        # None, here and for rehearse_pool and decision: the hand's HAND_DEFAULTS
+        defaults = HAND_DEFAULTS[robot_hand]
+        self.rehearse = check_rehearse(defaults.rehearse if rehearse is None else rehearse)
+        self.rehearse_pool = defaults.rehearse_pool if rehearse_pool is None else rehearse_pool
         check_name("rehearsal pool", self.rehearse_pool, REHEARSE_POOLS)
         # face_points: the planner's aim points along each face (planner.plan_grasps); the face centres alone by
         # default, as the database's. A mug lying on its side is grasped low only from points towards its base
@@ -314,8 +327,8 @@ class TaskGraspSkill:
         # separate tasks only jointly (pouring vs dish washing: the contact centre's height for the
         # object's size); on the held-out demonstrations the full networks were at least as accurate
         check_name("goal networks", goal_networks, ("full", "select"))
-        check_name("decision", decision, DECISIONS)
-        self.decision = decision
+        self.decision = defaults.decision if decision is None else decision
+        check_name("decision", self.decision, DECISIONS)
         folder = Path(models_dir) if models_dir is not None else default_models_dir()
         self.robot_hand = robot_hand
         self.hand = get_hand(robot_hand)
@@ -694,12 +707,16 @@ class TaskGraspSkill:
         return affordance, net.log_joint(_usable(net, feats), target_state=1)
 
     # ---- acting ------------------------------------------------------------------------------
+    def acting_target(self, goal: GoalEstimate) -> "str | GoalEstimate":
+        """What the choice serves: t* alone ('map') or the whole goal distribution ('bayes')."""
+        # a static grasp can look like several intentions (a top grasp of the car: playing or handover):
+        # 'bayes' serves them all in proportion, so the chosen grasp is good for whichever was meant
+        return goal.task if self.decision == "map" else goal
+
     def plan_episode(self, world: SkillWorld, goal: GoalEstimate | None = None) -> Plan:
         """Goal, object, grasp and the motion that executes it; kept for `act`."""
         goal = goal or self.infer_goal()
-        # a static grasp can look like several intentions (a top grasp of the car: playing or handover):
-        # 'bayes' serves them all in proportion, so the chosen grasp is good for whichever was meant
-        target = goal.task if self.decision == "map" else goal
+        target = self.acting_target(goal)
         choice = self.select_object(world.candidates(), target)
         ranked, grasp = self.select_grasp(choice.candidate, target, world)
         if grasp is not None and self.rehearse and hasattr(world, "rehearsal"):

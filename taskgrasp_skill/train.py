@@ -58,10 +58,12 @@ ROBOT_SAME_CLASS_NEGATIVES = 0.5
 # alone joined T to them in few networks (their states cost more parameters than they gain on the few grasps
 # of one class), and T must condition them for p(T | o, a, c) to rank grasps of one object by them. The SDH's
 # networks so, with the closed-grasp rehearsal pool, chose an affording pouring grasp of the upturned mug in
-# 13 of 14 episodes instead of 6 (seeds 1000-1099); the Armar-like hand's lost dish washing with them (18 ->
-# 13 of 19 successes), so its networks stay on Fig. 9 (docs/loop_findings.md, "Where the hand is on the
-# object"). The human hand's networks and the `select` networks of the paper's experiments stay on Fig. 9.
-ROBOT_EXTRA_FEATURES = ("sdh",)
+# 13 of 14 episodes instead of 6 (seeds 1000-1099). The Armar-like hand's gain only when the skill acts on t*
+# alone (`skill.HAND_DEFAULTS`): under the goal mixture they lost dish washing (18 -> 13 of 19 successes), on
+# t* task success went 73% -> 79% over seeds 1000-1099, 2000-2099 and 3000-3099 (docs/loop_findings.md,
+# "Where the hand is on the object"). The human hand's networks and the `select` networks of the paper's
+# experiments stay on Fig. 9.
+ROBOT_EXTRA_FEATURES = ("sdh", "armar")
 
 
 def extra_arcs(extra: bool, target: str = "T") -> list[tuple[str, str]]:

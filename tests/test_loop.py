@@ -304,6 +304,28 @@ def test_a_goal_distribution_is_served_in_proportion():
     env.close()
 
 
+@pytest.mark.parametrize("robot", ["sdh", "armar"])
+def test_each_hand_plans_for_its_default_decision(robot):
+    """The Armar-like hand acts on t* alone by default, the SDH on the goal distribution (`HAND_DEFAULTS`):
+    the planned object's p(o) is the one `select_object` gives for that target, and not the other's."""
+    from taskgrasp_skill.skill import GoalEstimate
+
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=load_demos(MODELS), seed=5)
+    env.reset()
+    skill = TaskGraspSkill(robot, MODELS, seed=0, rehearse=0, n_hypotheses=40, n_simulated=4)
+    goal = GoalEstimate({"playing": 0.55, "handover": 0.45, "tool_use": 0.0, "pouring": 0.0, "dish_washing": 0.0},
+                        "playing", {})
+    cands = env.candidates()
+    by_target = {"map": skill.select_object(cands, "playing").probabilities,
+                 "bayes": skill.select_object(cands, goal).probabilities}
+    assert np.abs(by_target["map"] - by_target["bayes"]).max() > 1e-3  # the two targets tell apart
+    plan = skill.plan_episode(env, goal)
+    expected = {"sdh": "bayes", "armar": "map"}[robot]
+    assert skill.decision == expected
+    np.testing.assert_allclose(plan.object.probabilities, by_target[expected], rtol=1e-12)
+    env.close()
+
+
 def test_a_reseeded_skill_plans_alike_whatever_ran_before():
     demos = load_demos(MODELS)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=5)
