@@ -47,25 +47,21 @@ OBJECT_FEATURES = ("obcl", "size", "conv", "ecce")
 PREGRASP_BACKOFF = 0.12  # metres behind the grasp pose along the approach axis
 LIFT = 0.10
 LIFT_HELD = 0.05  # metres the object must rise with the hand for a grasp to count as held (the loop's too)
-# Grasps tried with the robot itself before the choice (`TaskGraspSkill(rehearse=)`): the check's choice and
-# its runners-up. Each costs ~0.4 s (4.3 s of physics from the pregrasp pose to the end of the hold); in a
-# first version, 8 did no better than 4 (Armar-like hand, seeds 1000-1099: 76% against 78%), nor later (SDH 75%
-# against 77%, Armar 76% against 78%).
-REHEARSE = 4
 
 
 @dataclass(frozen=True)
 class HandDefaults:
     """What the skill does for one robot hand unless told otherwise (each measured, docs/loop_findings.md)."""
 
-    rehearse: int  # grasps tried with the robot before the choice
+    rehearse: int  # grasps tried with the robot before the choice, each ~0.4 s (4.3 s of physics)
     rehearse_pool: str  # REHEARSE_POOLS: the grasps those may come from
     decision: str  # DECISIONS: act on the goal distribution or on t* alone
 
 
 # Both hands' checks refuse many grasps their compliant arms hold (the weld shoves the object, "Every reachable
 # grasp tried with the robot"), and both hands' networks see where the hand is on the object
-# (train.ROBOT_EXTRA_FEATURES), so both try eight of every closed grasp. The SDH: 77% -> 86% on seeds
+# (train.ROBOT_EXTRA_FEATURES), so both try eight of every closed grasp (with the Fig. 9 networks, eight stable
+# ones had done no better than four: SDH 75% against 77%, Armar 76% against 78%). The SDH: 77% -> 86% on seeds
 # 1000-1099 (2000-2099: 66% -> 74%, 3000-3099: 68% -> 80%). The Armar-like hand's extra-feature networks
 # rank the upturned mug's pouring and dish-washing grasps by opposite height rules, and a mug demonstration's
 # goal distribution is near half each, so it acts on t* alone (the paper's procedure): 78% / 65% / 76% ->
