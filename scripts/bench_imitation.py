@@ -11,13 +11,16 @@ and robosuite floor).
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
         [--seed 1000] [--models DIR] [--upside-down [CLASS ...]] [--on-side CLASS ...] [--face-points F ...]
         [--check-advance M] [--rehearse K] [--rehearse-pool {stable,closed}] [--decision {bayes,map}]
+        [--object-prior {table,database}] [--seeds S ...]
 
 The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
 given: all upright), `--on-side` (the classes lying on their side on rails; they leave the upside-down
 ones), `--face-points` (the skill's planner aim points along each face, `TaskGraspSkill(face_points=)`) or
 `--check-advance` (how far the simulated check's palm may advance while the fingers close, in metres,
 `TaskGraspSkill(check_advance=)`) or `--rehearse` (how many grasps the skill tries with the robot before
-choosing, `TaskGraspSkill(rehearse=)`; 0 chooses on the simulated check alone) say otherwise.
+choosing, `TaskGraspSkill(rehearse=)`; 0 chooses on the simulated check alone) or `--object-prior` (the
+prior over the table's objects in p(o | t), `TaskGraspSkill(object_prior=)`) say otherwise. `--seeds`
+runs the given episode seeds instead of a range (one task's episodes of an earlier run, say).
 """
 
 from __future__ import annotations
@@ -71,6 +74,8 @@ def main() -> None:
     ap.add_argument("--robots", nargs="+", default=["sdh", "armar"])
     ap.add_argument("--models", default=None)
     ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--seeds", nargs="+", type=int, default=None,
+                    help="these episode seeds instead of --seed and --episodes (e.g. one task's episodes again)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--upside-down", nargs="*", default=None, help="classes standing on their rim (none: all upright)")
     ap.add_argument("--on-side", nargs="+", default=None, help="classes lying on their side on two rails")
@@ -84,6 +89,8 @@ def main() -> None:
                     help="the grasps the rehearsal may try: those the check held (default) or every one it closed")
     ap.add_argument("--decision", choices=("bayes", "map"), default=None,
                     help="serve the goal distribution or t* alone (default: the hand's, skill.HAND_DEFAULTS)")
+    ap.add_argument("--object-prior", choices=("table", "database"), default=None,
+                    help="the prior over objects in p(o | t): uniform over the table (default) or the network's own")
     args = ap.parse_args()
     from taskgrasp_skill.envs.imitation import UPSIDE_DOWN, check_presentation
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
@@ -105,10 +112,12 @@ def main() -> None:
         skill_options["rehearse_pool"] = args.rehearse_pool
     if args.decision is not None:
         skill_options["decision"] = args.decision
+    if args.object_prior is not None:
+        skill_options["object_prior"] = args.object_prior
 
     results = {}
     for robot in args.robots:
-        seeds = list(range(args.seed, args.seed + args.episodes))
+        seeds = args.seeds or list(range(args.seed, args.seed + args.episodes))
         parts = [seeds[i::args.workers] for i in range(args.workers)]
         t0 = time.perf_counter()
         with ProcessPoolExecutor(args.workers) as pool:

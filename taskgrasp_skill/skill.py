@@ -11,6 +11,8 @@ With `decision="bayes"` (the SDH's default) `plan_episode` serves the whole goal
 instead of t* alone: o* = argmax_o sum_t w_t p(T_t = 1 | o) (expected affordance), and hypotheses are
 ranked and chosen by the w-weighted sums (`task_weights`); `decision="map"` (the Armar-like hand's default,
 `HAND_DEFAULTS`) is the paper's procedure above. Every select_* method takes a task name or such a distribution.
+p(o | t) is taken with a uniform prior over the objects on the table (`object_prior="table"`), so it is
+p(T = 1 | o) normalised over the candidates; `"database"` keeps the network's own prior over objects.
 
 The skill talks to its world through a small interface (`SkillWorld`: the candidate objects and their
 poses, the arm's configuration and base pose, a collision query, the control period), which
@@ -71,6 +73,7 @@ HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "bayes"), "armar": HandDefault
 AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
+MAX_TRANSIT_PUSH = 0.005  # metres any object on the table may move while the arm goes to the pregrasp pose
 # Serving a goal distribution: tasks below this share of the probability are dropped (each costs network
 # evaluations per hypothesis and cannot change the choice by more than its weight).
 MIN_GOAL_WEIGHT = 0.02
@@ -81,6 +84,9 @@ DECISIONS = ("map", "bayes")
 # or every one it closed on the object ("closed"): the check's weld shoves and drops grasps the compliant
 # arm holds (docs/loop_findings.md, "Every reachable grasp tried with the robot").
 REHEARSE_POOLS = ("stable", "closed")
+# The prior over objects in p(o | t) = p(T = 1 | o) p(o) / Z: "table", uniform over the objects on the table;
+# "database", the robot network's own p(o), i.e. how often each kind of object came up in its training grasps.
+OBJECT_PRIORS = ("table", "database")
 
 
 def _usable(net, evidence: Mapping) -> dict:
@@ -187,6 +193,7 @@ class Rehearsal:
     affordance: float = -1.0  # p(T = 1 | o, a, c) on the rehearsed grasp's features (-1: not held)
     full_log_score: float = -np.inf
     grasp: ObservedGrasp | None = None
+    transit_clear: bool | None = None  # the way from the arm's start to the pregrasp, driven, moved nothing
 
 
 @dataclass
@@ -298,6 +305,7 @@ class TaskGraspSkill:
         face_points: tuple[float, ...] = (0.0,),
         rehearse: int | None = None,
         rehearse_pool: str | None = None,
+        object_prior: str = "table",
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         # rehearse: how many of the best simulated grasps are tried with the robot itself in the world's physics
@@ -325,6 +333,12 @@ class TaskGraspSkill:
         check_name("goal networks", goal_networks, ("full", "select"))
         self.decision = defaults.decision if decision is None else decision
         check_name("decision", self.decision, DECISIONS)
+        # object_prior: which objects a task's experience favours. With the network's own prior ("database")
+        # the Armar-like hand took the upturned mug for 20 of 23 handovers (seeds 1000-1099), the class its
+        # database holds most handover grasps of, although only 60% of its mug grasps afford handover against
+        # 94% of its car grasps; each object on the table is one object, so the table's prior is uniform
+        check_name("object prior", object_prior, OBJECT_PRIORS)
+        self.object_prior = object_prior
         folder = Path(models_dir) if models_dir is not None else default_models_dir()
         self.robot_hand = robot_hand
         self.hand = get_hand(robot_hand)
@@ -434,29 +448,30 @@ class TaskGraspSkill:
         return {t: v / total for t, v in kept.items()}
 
     def select_object(self, candidates: list[Candidate], task: "str | Mapping[str, float] | GoalEstimate") -> ObjectChoice:
-        """p(o | t) over the candidates, from BN^R: each candidate's O features scored by p(o | T = 1).
+        """p(o | t) over the candidates, from BN^R: p(T = 1 | o) from each candidate's O features, times the prior.
 
-        For a goal distribution w, each candidate is scored by its expected affordance
-        sum_t w_t p(T_t = 1 | o), normalised over the candidates. Not the mixture of the p(o | T_t = 1):
-        those say how typical an object is of a task's grasps, so under handover (which every object
-        affords) the most common class takes nearly all the mass and outweighs the one object that
-        affords the other likely task.
+        The prior (`object_prior`) is uniform over the table's objects by default, so p(o | t) is each
+        candidate's affordance p(T = 1 | o) normalised over the candidates; "database" takes the network's
+        own p(o | T = 1) instead, which also weighs how common each kind of object was in the robot's
+        training grasps. For a goal distribution w, the candidates are scored by the w-weighted sum: of the
+        affordances (expected affordance) or of the normalised p(o | T_t = 1). Under the database prior and
+        a mixture, handover (which every object affords) gives the most common class nearly all its mass,
+        which can outweigh the one object that affords the other likely task.
         """
         if not candidates:
             raise InvalidInputError("no candidate objects to choose from")
         weights = self.task_weights(task)
-        if len(weights) == 1:
-            net = self._network(next(iter(weights)))
+        p = np.zeros(len(candidates))
+        for t, w in weights.items():
+            net = self._network(t)
             evs = [_usable(net, self._object_evidence(c.instance)) for c in candidates]
-            logs = np.asarray([net.log_joint(ev, target_state=1) if ev else 0.0 for ev in evs])
-            p = np.exp(logs - logs.max())
-            p /= p.sum()
-        else:
-            p = np.zeros(len(candidates))
-            for t, w in weights.items():
-                net = self._network(t)
-                p += w * np.array([_affords(net, self._object_evidence(c.instance)) for c in candidates])
-            p /= p.sum() if p.sum() > 0 else 1.0
+            if self.object_prior == "table":
+                p += w * np.array([_affords(net, ev) for ev in evs])
+            else:  # the paper's p(o | T = 1) per task, normalised over the candidates, then mixed
+                logs = np.asarray([net.log_joint(ev, target_state=1) if ev else 0.0 for ev in evs])
+                q = np.exp(logs - logs.max())
+                p += w * q / q.sum()
+        p /= p.sum() if p.sum() > 0 else 1.0
         i = int(np.argmax(p))
         return ObjectChoice(p, i, candidates[i])
 
@@ -729,7 +744,8 @@ class TaskGraspSkill:
         """The grasp to execute after trying the check's choice and the next `rehearse - 1` grasps of the pool
         (`rehearse_pool`: those the check held, or every one it closed) in the choice rule's order
         (`selection_order`) with the robot: among those the robot held, the same rule on the rehearsed grasps'
-        features; the check's choice if the robot held none."""
+        features, skipping grasps whose way to the pregrasp pushes an object (`_transit_clear`); the check's
+        choice if the robot held none."""
         weights = self.task_weights(task)
         closed = self.rehearse_pool == "closed"
         pool = [g for g in ranked if g.feasible and g is not chosen and (g.stable or closed and g.features is not None)]
@@ -739,7 +755,36 @@ class TaskGraspSkill:
         for g in tried:
             self._rehearse(world, candidate, g, weights, samples)
         held = [g for g in tried if g.rehearsed.held]
-        return selection_order(held, rehearsed=True)[0] if held else chosen
+        held = selection_order(held, rehearsed=True) if held else []
+        for g in held:  # in the rule's order, the first whose way to the pregrasp pushes nothing
+            if self._transit_clear(world, candidate, g):
+                return g
+        return held[0] if held else chosen
+
+    def _transit_clear(self, world: RehearsalWorld, candidate: Candidate, g: GraspChoice) -> bool:
+        """Whether driving the arm from where it stands to `g`'s pregrasp pose, as `act` will, leaves every
+        object on the table within MAX_TRANSIT_PUSH of where it was (tried, then undone); fills in
+        `g.rehearsed.transit_clear`.
+
+        The way there is checked collision-free as a joint interpolation (`_reach`), but the compliant arm
+        lags its targets by up to 0.25 rad while it swings over, off that line: in Armar seeds 1098 and 2090
+        it knocked the car off its riser on the way. The rehearsal starts on the pregrasp pose and misses it.
+        """
+        first = self._waypoints(world, candidate, g)[:1]
+        bodies = [c.body for c in world.candidates()]
+        saved = self.plan, self._cursor, self._locked, self._last_fingers
+        try:
+            with world.rehearsal():
+                before = [world.body_pose(b)[:3, 3].copy() for b in bodies]
+                self.plan = Plan(None, None, [], g, first)
+                self._cursor, self._locked, self._last_fingers = (0, 0), None, None
+                while not self.done:
+                    world.rehearse_step(self.act(None, world))
+                moved = max(float(np.linalg.norm(world.body_pose(b)[:3, 3] - p)) for b, p in zip(bodies, before))
+        finally:
+            self.plan, self._cursor, self._locked, self._last_fingers = saved
+        g.rehearsed.transit_clear = moved <= MAX_TRANSIT_PUSH
+        return g.rehearsed.transit_clear
 
     def _rehearse(self, world: RehearsalWorld, candidate: Candidate, g: GraspChoice, weights: dict[str, float],
                   samples: np.ndarray) -> Rehearsal:

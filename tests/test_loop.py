@@ -16,7 +16,7 @@ from taskgrasp_skill.envs.imitation import TABLE_TOP  # noqa: E402
 from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, UnknownNameError  # noqa: E402
 from taskgrasp_skill.loop import run_episode  # noqa: E402
 from taskgrasp_skill.record import EpisodeRecorder, read_recording  # noqa: E402
-from taskgrasp_skill.skill import TaskGraspSkill, observe_grasp  # noqa: E402
+from taskgrasp_skill.skill import LIFT_HELD, TaskGraspSkill, observe_grasp  # noqa: E402
 from taskgrasp_skill.train import default_models_dir, load_demos  # noqa: E402
 from taskgrasp_skill.trials import volume_samples  # noqa: E402
 from taskgrasp_skill.tutor import AFFORDING_CLASSES  # noqa: E402
@@ -301,6 +301,31 @@ def test_a_goal_distribution_is_served_in_proportion():
         skill.select_object(cands, {"juggling": 1.0})
     with pytest.raises(UnknownNameError):
         TaskGraspSkill("sdh", MODELS, decision="greedy")
+    env.close()
+
+
+def test_the_object_prior_is_the_table_or_the_database():
+    """p(o | t) with a uniform prior over the table is the affordance p(T = 1 | o) normalised; with the
+    network's own prior it is p(o | T = 1), which by Bayes' rule is p(T = 1 | o) p(o) / p(T = 1)."""
+    demos = load_demos(MODELS)
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="armar", demos=demos, seed=5)
+    cands = env.candidates()
+    table = TaskGraspSkill("armar", MODELS, seed=0)
+    database = TaskGraspSkill("armar", MODELS, seed=0, object_prior="database")
+    for task in ("handover", "pouring", "playing"):
+        net = table.robot_models.networks[task]
+        one = list(net.classes_).index(1)
+        evs = [{"obcl": c.instance.object_class, "size": c.instance.size,
+                "conv": np.array([c.instance.convexity]), "ecce": np.array([c.instance.eccentricity])} for c in cands]
+        affords = np.array([net.posterior(net.target, ev)[one] for ev in evs])  # pyAgrum's posterior
+        marginal = np.array([np.exp(net.log_joint(ev)) for ev in evs])  # p(o), T summed out
+        got = table.select_object(cands, task)
+        np.testing.assert_allclose(got.probabilities, affords / affords.sum(), rtol=1e-9)
+        assert got.index == int(np.argmax(affords))
+        bayes = affords * marginal
+        np.testing.assert_allclose(database.select_object(cands, task).probabilities, bayes / bayes.sum(), rtol=1e-6)
+    with pytest.raises(UnknownNameError, match="object prior"):
+        TaskGraspSkill("armar", MODELS, object_prior="uniform")
     env.close()
 
 
@@ -660,7 +685,14 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
         tried.append(g)
         return g.rehearsed
 
+    blocked = set()  # grasps whose way to the pregrasp pushes something, drawn per trial
+
+    def fake_transit(self, world, candidate, g):
+        g.rehearsed.transit_clear = id(g) not in blocked
+        return g.rehearsed.transit_clear
+
     monkeypatch.setattr(TaskGraspSkill, "_rehearse", fake_rehearse)
+    monkeypatch.setattr(TaskGraspSkill, "_transit_clear", fake_transit)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", seed=5)
     cand = env.candidates()[0]
     for trial in range(20):
@@ -670,6 +702,7 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
                               features={"obcl": "mug"} if rng.random() < 0.7 else None)  # None: closed on nothing
                   for _ in range(8)]
         chosen = ranked[int(rng.integers(6))]
+        blocked = {id(g) for g in ranked if rng.random() < 0.3}
         tried.clear()
         best = sk.choose_by_rehearsal(env, cand, ranked, chosen, "handover")
         # the check's order, by brute force: its near-best (within the tie window) most robust, then most
@@ -687,7 +720,76 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
         if not held:
             assert best is chosen
             continue
+        # the rule on the rehearsed values, brute force: near-best most robust, then most typical, then
+        # the rest by affordance; the first whose way there is clear, else the rule's first
         top = max(g.rehearsed.affordance for g in held)
-        near = [g for g in held if g.rehearsed.affordance >= top - skill_module.AFFORDANCE_TIE]
-        assert best is sorted(near, key=lambda g: (g.quality, g.rehearsed.full_log_score))[-1]
+        key = lambda g: (g.rehearsed.affordance < top - skill_module.AFFORDANCE_TIE,  # noqa: E731
+                         (-g.quality, -g.rehearsed.full_log_score) if g.rehearsed.affordance >= top
+                         - skill_module.AFFORDANCE_TIE else (-g.rehearsed.affordance, 0.0))
+        order = sorted(held, key=key)
+        clear = [g for g in order if id(g) not in blocked]
+        assert best is (clear[0] if clear else order[0])
     env.close()
+
+
+@pytest.mark.parametrize("obstacle", [False, True])
+def test_the_way_to_the_pregrasp_is_driven_before_the_choice(obstacle):
+    """`_transit_clear` drives the arm to a grasp's pregrasp pose as the episode will and tells whether any
+    object moved; against a twin env in which that motion is executed for real with robosuite's step. With
+    another object put where the arm passes halfway (gravity off, so only the arm can move it), it must."""
+    from taskgrasp_skill.skill import MAX_TRANSIT_PUSH, GoalEstimate, Rehearsal
+
+    demos = load_demos(MODELS)
+    env, twin = (robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="armar", demos=demos, seed=5)
+                 for _ in range(2))
+    skill = TaskGraspSkill("armar", MODELS, seed=0, rehearse=0, n_hypotheses=40, n_simulated=4)
+    goal = GoalEstimate({"handover": 1.0}, "handover", {})
+    for e in (env, twin):
+        e.reset()
+        e.sim.model._model.opt.gravity[:] = 0.0
+    plan = skill.plan_episode(env, goal)
+    g, cand = plan.grasp, plan.object.candidate
+    assert g is not None
+    others = [c for c in env.candidates() if c.body != cand.body]
+    if obstacle:  # another object's centre where the palm passes along the joint interpolation, touching nothing yet
+        m, d = env.sim.model._model, env.sim.data._data
+        q0 = env.arm_q()
+        for frac, other in ((f, o) for f in (0.5, 0.6, 0.4, 0.7, 0.3, 0.8) for o in others):
+            with env.rehearsal():
+                env.place_robot((1 - frac) * q0 + frac * g.q_pregrasp, env.finger_q())
+                spot = env.robot_palm_pose()[:3, 3].copy()
+            adr = m.jnt_qposadr[m.body_jntadr[other.body]]
+            saved = d.qpos[adr:adr + 3].copy()
+            d.qpos[adr:adr + 3] = spot
+            mujoco.mj_forward(m, d)
+            if not any(other.body in (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]) for c in d.contact[:d.ncon]):
+                break
+            d.qpos[adr:adr + 3] = saved
+            mujoco.mj_forward(m, d)
+        else:
+            pytest.fail("no free spot on the way for an obstacle")
+        m, d = twin.sim.model._model, twin.sim.data._data
+        d.qpos[adr:adr + 3] = spot
+        mujoco.mj_forward(m, d)
+        others = [other]
+        with env.rehearsal():  # left alone, it floats where it was put: only the arm can push it
+            hold = np.concatenate([env.arm_q(), skill.finger_command(env.finger_q())])
+            for _ in range(skill.plan.waypoints[0].steps):
+                env.rehearse_step(hold)
+            assert np.linalg.norm(env.body_pose(others[0].body)[:3, 3] - spot) < 1e-4
+    before = _physics_state(env)
+    g.rehearsed = Rehearsal(True, LIFT_HELD)
+    clear = skill._transit_clear(env, cand, g)
+    np.testing.assert_array_equal(_physics_state(env), before)  # tried, then undone
+    assert g.rehearsed.transit_clear is clear
+
+    skill.plan.waypoints = skill.plan.waypoints[:1]  # executed for real in the twin: the way to the pregrasp
+    skill._cursor = (0, 0)
+    start = [twin.body_pose(c.body)[:3, 3].copy() for c in twin.candidates()]
+    while not skill.done:
+        twin.step(skill.act(None, world=twin))
+    moved = max(np.linalg.norm(twin.body_pose(c.body)[:3, 3] - p) for c, p in zip(twin.candidates(), start))
+    assert clear == (moved <= MAX_TRANSIT_PUSH)
+    assert clear is not obstacle  # the way is clear as planned, and the object put in it is pushed
+    env.close()
+    twin.close()
