@@ -770,19 +770,11 @@ class TaskGraspSkill:
         lags its targets by up to 0.25 rad while it swings over, off that line: in Armar seeds 1098 and 2090
         it knocked the car off its riser on the way. The rehearsal starts on the pregrasp pose and misses it.
         """
-        first = self._waypoints(world, candidate, g)[:1]
         bodies = [c.body for c in world.candidates()]
-        saved = self.plan, self._cursor, self._locked, self._last_fingers
-        try:
-            with world.rehearsal():
-                before = [world.body_pose(b)[:3, 3].copy() for b in bodies]
-                self.plan = Plan(None, None, [], g, first)
-                self._cursor, self._locked, self._last_fingers = (0, 0), None, None
-                while not self.done:
-                    world.rehearse_step(self.act(None, world))
-                moved = max(float(np.linalg.norm(world.body_pose(b)[:3, 3] - p)) for b, p in zip(bodies, before))
-        finally:
-            self.plan, self._cursor, self._locked, self._last_fingers = saved
+        with world.rehearsal():
+            before = [world.body_pose(b)[:3, 3].copy() for b in bodies]
+            self._drive(world, g, self._waypoints(world, candidate, g)[:1])
+            moved = max(float(np.linalg.norm(world.body_pose(b)[:3, 3] - p)) for b, p in zip(bodies, before))
         g.rehearsed.transit_clear = moved <= MAX_TRANSIT_PUSH
         return g.rehearsed.transit_clear
 
@@ -791,32 +783,35 @@ class TaskGraspSkill:
         """Try `g` with the robot, from rest on its pregrasp pose to the end of the hold, and undo it; fills in
         `g.rehearsed`.
 
-        The robot starts at rest on the pregrasp pose (placed, not driven there: that way is checked
-        collision-free and touches nothing) and runs the plan's own approach, close, lock, lift and hold
+        The robot starts at rest on the pregrasp pose (placed, not driven there: that way is the reach
+        check's and `_transit_clear`'s) and runs the plan's own approach, close, lock, lift and hold
         through `act`, so what is rehearsed is what will be executed: over 30 episodes of the Armar-like hand
         (seeds 2000-2029) the rehearsed grasp's contact centre lay a median 0.0 mm (90%: 0.5 mm) from the
         executed one's and the tutor judged the two alike in all 30; started on the grasp pose instead,
         skipping the approach, 0.7 mm (90%: 6 mm), alike in 29.
         """
-        waypoints = self._waypoints(world, candidate, g)
-        saved = self.plan, self._cursor, self._locked, self._last_fingers
-        try:
-            with world.rehearsal():
-                world.place_robot(g.q_pregrasp, np.asarray(self.hand.preshape(g.hypothesis.preshape).open))
-                z0 = world.body_pose(candidate.body)[2, 3]
-                self.plan = Plan(None, None, [], g, waypoints[1:])  # act() reads only the waypoints
-                self._cursor, self._locked, self._last_fingers = (0, 0), None, None
-                while not self.done:
-                    world.rehearse_step(self.act(None, world))
-                lifted = float(world.body_pose(candidate.body)[2, 3] - z0)
-                seen = observe_grasp(world, self.hand, candidate, g.object_T_palm, samples)
-        finally:
-            self.plan, self._cursor, self._locked, self._last_fingers = saved
+        with world.rehearsal():
+            world.place_robot(g.q_pregrasp, np.asarray(self.hand.preshape(g.hypothesis.preshape).open))
+            z0 = world.body_pose(candidate.body)[2, 3]
+            self._drive(world, g, self._waypoints(world, candidate, g)[1:])
+            lifted = float(world.body_pose(candidate.body)[2, 3] - z0)
+            seen = observe_grasp(world, self.hand, candidate, g.object_T_palm, samples)
         r = Rehearsal(lifted >= LIFT_HELD and seen is not None, lifted, grasp=seen)
         if r.held:
             r.affordance, r.full_log_score = self._score_closed(seen.features, weights)
         g.rehearsed = r
         return r
+
+    def _drive(self, world: RehearsalWorld, g: GraspChoice, waypoints: list[Waypoint]) -> None:
+        """Step `waypoints` of grasp `g` through `act` in a rehearsal, the skill's own plan put aside and back."""
+        saved = self.plan, self._cursor, self._locked, self._last_fingers
+        try:
+            self.plan = Plan(None, None, [], g, waypoints)  # act() reads only the waypoints
+            self._cursor, self._locked, self._last_fingers = (0, 0), None, None
+            while not self.done:
+                world.rehearse_step(self.act(None, world))
+        finally:
+            self.plan, self._cursor, self._locked, self._last_fingers = saved
 
     def _waypoints(self, world: SkillWorld, cand: Candidate, g: GraspChoice) -> list[Waypoint]:
         steps = lambda seconds: max(1, int(round(seconds / world.control_dt)))  # noqa: E731
