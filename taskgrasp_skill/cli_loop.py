@@ -10,13 +10,17 @@ ROBOTS = ("sdh", "armar", "both")
 
 
 def _train(args: argparse.Namespace) -> int:
-    from taskgrasp_skill.train import train_models
+    from taskgrasp_skill.train import ROBOT_EXTRA_FEATURES, train_models
 
     hands = ("human", "armar", "sdh") if "all" in args.hand else tuple(args.hand)
     share = args.robot_same_class_negatives
     share = {} if share is None else {"robot_same_class_negatives": share}
-    if args.robot_extra_features is not None:
-        share["robot_extra_features"] = tuple(args.robot_extra_features)
+    if args.robot_extra_features is not None:  # HAND (its default extras) or HAND=F,...
+        given = {}
+        for item in args.robot_extra_features:
+            hand, sep, names = item.partition("=")
+            given[hand] = tuple(n for n in names.split(",") if n) if sep else ROBOT_EXTRA_FEATURES.get(hand, ())
+        share["robot_extra_features"] = given  # train_models checks the names
     manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, **share)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
@@ -92,8 +96,10 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot-same-class-negatives", type=float, default=None, metavar="SHARE",
                    help="share of a robot hand's negatives drawn from the classes that afford the task "
                         "(default: half; the human hand's are drawn uniformly)")
-    p.add_argument("--robot-extra-features", nargs="*", default=None, choices=("sdh", "armar"), metavar="HAND",
-                   help="robot hands whose networks also see rcoc and zspan (default: both; none given: neither)")
+    p.add_argument("--robot-extra-features", nargs="*", default=None, metavar="HAND[=F,...]",
+                   help="robot hands whose networks also see features beyond Fig. 9: HAND for its default ones "
+                        "(sdh: rcoc, zspan; armar: rcoc, zspan, hcoc), HAND=F,... for these (default: both hands "
+                        "with their defaults; none given: neither)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

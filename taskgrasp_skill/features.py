@@ -24,6 +24,7 @@ hands' networks (EXTRA_FEATURES, `extra_features`):
 - `rcoc`  C  3   the centre of contacts over the bounding-box dimensions (the object's own scale).
 - `zspan` C  2   the lowest and highest hand point (contacts and fingertips) along the object's z axis, over
                  its half-height (+1: level with the top, e.g. a mug's rim).
+- `hcoc`  C  1   the centre of contacts' height over the object's height (rcoc's z, given 1-D states of its own).
 """
 
 from __future__ import annotations
@@ -82,6 +83,9 @@ EXTRA_FEATURES = (
     Feature("rcoc", "C", 3, "centre of contacts over the bounding-box dimensions (object frame)"),
     Feature("zspan", "C", 2, "lowest and highest hand point (contacts, fingertips) along the object's z, "
                              "over its half-height"),
+    # rcoc's z alone: a 1-D discretisation parts the heights where the tutor's pouring / dish-washing split is,
+    # which rcoc's 3-D SOM states, shared by the four classes, do not (`train.ROBOT_EXTRA_FEATURES`)
+    Feature("hcoc", "C", 1, "height of the centre of contacts over the object's height"),
 )
 
 
@@ -94,7 +98,8 @@ def extra_features(size: np.ndarray, contact_points: np.ndarray, fingertips: np.
         raise DimensionError("a grasp's extra features need at least one contact or fingertip")
     coc = pts.mean(axis=0) if len(pts) else np.zeros(3)
     half_height = 0.5 * size[2]
-    return {"rcoc": coc / size, "zspan": np.array([hand[:, 2].min(), hand[:, 2].max()]) / half_height}
+    return {"rcoc": coc / size, "zspan": np.array([hand[:, 2].min(), hand[:, 2].max()]) / half_height,
+            "hcoc": coc[2:] / size[2]}
 
 
 FEATURE_NAMES = tuple(f.name for f in features_for(1))

@@ -14,7 +14,7 @@ those are the demonstrations of the imitation loop. `train_models` writes
     OUT/<hand>/full/<task>/           the task's network over all Fig. 9 features (the skill: goal
                                       inference, p(o | t) and p(a | o, t) need variables that feature
                                       selection may have pruned); a robot hand's also over the
-                                      EXTRA_FEATURES (the hands in ROBOT_EXTRA_FEATURES)
+                                      EXTRA_FEATURES given for it in ROBOT_EXTRA_FEATURES
     OUT/demos.json                    held-out human grasps per task, for the imitation environment
 """
 
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import zlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,7 +35,7 @@ from taskgrasp_skill.database import balanced_dataset, feature_variables, load_t
 from taskgrasp_skill.database.schema import row_to_record, task_column
 from taskgrasp_skill.database.storage import hand_dir, read_metadata
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
-from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, EXTRA_FEATURES, TASKS
+from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, TASKS
 from taskgrasp_skill.hands import HAND_NAMES, ROBOT_HAND_NAMES
 from taskgrasp_skill.io import atomic_write_text
 from taskgrasp_skill.selection import select_features
@@ -53,22 +53,49 @@ MAX_DEMOS_PER_TASK = 80
 # success on seeds 1000 / 2000 / 3000-3099: SDH 67 / 55 / 65% -> 71 / 65 / 69%, Armar 73 / 69 / 74% ->
 # 71 / 66 / 71%. The same for BN^H cost goal inference (98% -> 83%).
 ROBOT_SAME_CLASS_NEGATIVES = 0.5
-# The robot hands whose full networks (the skill's grasp choice) also see where the hand is on the object in
-# the object's own scale (`features.EXTRA_FEATURES`), each a child of T and of the class: BIC hill climbing
-# alone joined T to them in few networks (their states cost more parameters than they gain on the few grasps
-# of one class), and T must condition them for p(T | o, a, c) to rank grasps of one object by them. The SDH's
-# networks so, with the closed-grasp rehearsal pool, chose an affording pouring grasp of the upturned mug in
-# 13 of 14 episodes instead of 6 (seeds 1000-1099). The Armar-like hand's gain only when the skill acts on t*
-# alone (`skill.HAND_DEFAULTS`): under the goal mixture they lost dish washing (18 -> 13 of 19 successes), on
-# t* task success went 73% -> 79% over seeds 1000-1099, 2000-2099 and 3000-3099 (docs/loop_findings.md,
-# "Where the hand is on the object"). The human hand's networks and the `select` networks of the paper's
-# experiments stay on Fig. 9.
-ROBOT_EXTRA_FEATURES = ("sdh", "armar")
+# What each robot hand's full networks (the skill's grasp choice) also see of where the hand is on the object, in
+# the object's own scale (`features.EXTRA_FEATURES`; a hand not named stays on Fig. 9), each a child of T and of
+# the class: BIC hill climbing alone joined T to them in few networks (their states cost more parameters than they
+# gain on the few grasps of one class), and T must condition them for p(T | o, a, c) to rank grasps of one object
+# by them. The SDH's networks so, with the closed-grasp rehearsal pool, chose an affording pouring grasp of the
+# upturned mug in 13 of 14 episodes instead of 6 (seeds 1000-1099). The Armar-like hand's gain only when the skill
+# acts on t* alone (`skill.HAND_DEFAULTS`): under the goal mixture they lost dish washing (18 -> 13 of 19
+# successes), on t* task success went 73% -> 79% over seeds 1000-1099, 2000-2099 and 3000-3099
+# (docs/loop_findings.md, "Where the hand is on the object"). The Armar-like hand's also see `hcoc`, the contact
+# centre's height over the object's: most of rcoc's 3-D SOM states, fitted to all four classes, span 0.4-0.7 of a
+# mug's height (its pouring network rose from 0.27 to 0.69 by a quarter of the height below the rule's boundary),
+# while a 1-D discretisation of the height parts at -0.19 against the rule's -1/6. Task success 84 / 79 / 84% ->
+# 87 / 82 / 91% on seeds 1000 / 2000 / 3000-3099 (pouring 19 -> 35 of 46 episodes, dish washing 58 -> 54 of 65;
+# docs/loop_findings.md, "The contact centre's height"). The human hand's networks and the `select` networks of
+# the paper's experiments stay on Fig. 9.
+ROBOT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan"), "armar": ("rcoc", "zspan", "hcoc")}
 
 
-def extra_arcs(extra: bool, target: str = "T") -> list[tuple[str, str]]:
-    """The mandatory arcs of a network with the extra features: target -> f and obcl -> f for each."""
-    return [(p, f.name) for f in EXTRA_FEATURES for p in (target, "obcl")] if extra else []
+def extra_arcs(extra: Sequence[str], target: str = "T") -> list[tuple[str, str]]:
+    """The mandatory arcs of a network with the extra features `extra`: target -> f and obcl -> f for each."""
+    return [(p, f) for f in extra for p in (target, "obcl")]
+
+
+def extra_features_by_hand(robot_extra_features: Mapping[str, Sequence[str]] | Sequence[str]) -> dict:
+    """{robot hand: extra feature names} from a mapping, or from robot hand names (each with its default extras)."""
+    if isinstance(robot_extra_features, str):
+        raise InvalidInputError(f"robot_extra_features must be robot hand names or a mapping of them to feature "
+                                f"names; got the string {robot_extra_features!r}")
+    if not isinstance(robot_extra_features, Mapping):
+        if not all(isinstance(h, str) for h in robot_extra_features):
+            raise InvalidInputError(f"robot_extra_features must be robot hand names; got {robot_extra_features!r}")
+        for h in robot_extra_features:
+            check_name("robot hand", h, ROBOT_HAND_NAMES)
+        robot_extra_features = {h: ROBOT_EXTRA_FEATURES[h] for h in robot_extra_features}
+    out = {}
+    for h, names in robot_extra_features.items():
+        check_name("robot hand", h, ROBOT_HAND_NAMES)
+        if isinstance(names, str) or not all(isinstance(n, str) for n in names):
+            raise InvalidInputError(f"robot_extra_features[{h!r}] must be a sequence of feature names; got {names!r}")
+        for n in names:
+            check_name("extra feature", n, EXTRA_FEATURE_NAMES)
+        out[h] = tuple(dict.fromkeys(names))
+    return out
 
 
 # The libraries whose numerics decide a trained model, recorded in the manifest: contact simulation amplifies
@@ -127,9 +154,9 @@ def select_task_features(features: dict[str, np.ndarray], hand: str, seed: int =
 
 
 def train_task_network(features: dict[str, np.ndarray], hand: str, selected: Sequence[str] | None = None,
-                       seed: int = 0, extra: bool = False) -> TaskNetwork:
-    """A TaskNetwork over the selected features (all of Fig. 9 if None; and the EXTRA_FEATURES, children of T
-    and the class, if `extra`) and the binary task T."""
+                       seed: int = 0, extra: Sequence[str] = ()) -> TaskNetwork:
+    """A TaskNetwork over the selected features (all of Fig. 9 if None; and the EXTRA_FEATURES named in `extra`,
+    children of T and the class) and the binary task T."""
     variables = feature_variables(hand, target="T", extra=extra)
     keep = set(selected) if selected is not None else {v.name for v in variables}
     chosen = [v for v in variables if v.name in keep or v.name == "T"]
@@ -219,26 +246,23 @@ def _exact_tutor(db_dir: str | Path, hand: str, tasks: Sequence[str]):
 def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] = HAND_NAMES,
                  tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True,
                  robot_same_class_negatives: float = ROBOT_SAME_CLASS_NEGATIVES,
-                 robot_extra_features: Sequence[str] = ROBOT_EXTRA_FEATURES) -> dict:
+                 robot_extra_features: Mapping[str, Sequence[str]] | Sequence[str] = ROBOT_EXTRA_FEATURES) -> dict:
     """Train every (hand, task) network from the database and write them with a manifest; returns it.
 
     `robot_same_class_negatives`: the share of each robot-hand task's negatives drawn from the classes that
     afford the task (`balanced_dataset(same_class_negatives=)`); the human hand's are drawn uniformly.
-    `robot_extra_features`: the robot hands whose full networks also see `features.EXTRA_FEATURES`.
+    `robot_extra_features`: {robot hand: the `features.EXTRA_FEATURES` its full networks also see}; a sequence of
+    robot hands gives each its entry of ROBOT_EXTRA_FEATURES; a hand left out stays on Fig. 9.
     Training into a folder that holds other hands' models keeps them and their manifest entries.
     """
-    if isinstance(robot_extra_features, str) or not all(isinstance(h, str) for h in robot_extra_features):
-        raise InvalidInputError(f"robot_extra_features must be a sequence of robot hand names; got "
-                                f"{robot_extra_features!r}")
-    for h in robot_extra_features:
-        check_name("robot hand", h, ROBOT_HAND_NAMES)
+    robot_extra_features = extra_features_by_hand(robot_extra_features)
     for h in hands:
         check_name("hand", h, HAND_NAMES)
     robot_same_class_negatives = check_share(robot_same_class_negatives, "robot_same_class_negatives")
     out_dir = Path(out_dir)
     settings = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(),
                 "robot_same_class_negatives": robot_same_class_negatives,
-                "robot_extra_features": sorted(set(robot_extra_features))}
+                "robot_extra_features": {h: list(f) for h, f in sorted(robot_extra_features.items())}}
     manifest: dict = {**settings, "hands": _kept_hands(out_dir, hands)}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
     for hand in hands:
@@ -253,8 +277,8 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
         for task in tasks:
             bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample",
                                    same_class_negatives=0.0 if hand == "human" else robot_same_class_negatives)
-            extra = hand in robot_extra_features
-            feats = table_features(bal, hand, task, extra=extra)
+            extra = robot_extra_features.get(hand, ())
+            feats = table_features(bal, hand, task, extra=bool(extra))
             selected = select_task_features(feats, hand, seed=seed)
             models.networks[task] = train_task_network(feats, hand, selected, seed=seed)
             full.networks[task] = train_task_network(feats, hand, None, seed=seed, extra=extra)
@@ -268,7 +292,7 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
             demos = _demo_entries(table.filter(pa.array(hold)), tasks, seed, _exact_tutor(db_dir, hand, tasks))
             atomic_write_text(out_dir / DEMOS, json.dumps(demos))
             entry["n_demos"] = len(demos)
-        entry["extra_features"] = list(EXTRA_FEATURE_NAMES) if hand in robot_extra_features else []
+        entry["extra_features"] = list(robot_extra_features.get(hand, ()))
         manifest["hands"][hand] = entry | {"settings": settings}
     bar.close()
     atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1))

@@ -111,7 +111,7 @@ def test_features_shapes_ranges_and_meaning(db, hand):
 
 @pytest.mark.parametrize("hand", HAND_NAMES)
 def test_extra_features_from_the_table_match_each_records_hand(db, hand):
-    """rcoc and zspan as `table_features(extra=True)` derives them, against each record's contacts, fingertips
+    """rcoc, zspan and hcoc as `table_features(extra=True)` derives them, against each record's contacts, fingertips
     and rebuilt object; the object frame's origin is the box centre, so zspan lies in [-1, 1] but for fingertips
     that reach past the box."""
     recs = {r.grasp_id: r for r in _featured(db, hand)}
@@ -119,6 +119,7 @@ def test_extra_features_from_the_table_match_each_records_hand(db, hand):
     data = table_features(table, hand, extra=True)
     ids = table.column("grasp_id").to_pylist()
     assert data["rcoc"].shape == (len(ids), 3) and data["zspan"].shape == (len(ids), 2)
+    assert data["hcoc"].shape == (len(ids), 1)
     checked = 0
     for i, gid in enumerate(ids):
         r = recs.get(gid)
@@ -129,6 +130,7 @@ def test_extra_features_from_the_table_match_each_records_hand(db, hand):
         z = np.r_[pts[:, 2], np.asarray(r.fingertips, float).reshape(-1, 3)[:, 2]]
         np.testing.assert_allclose(data["rcoc"][i], pts.mean(axis=0) / r.features["size"], atol=1e-12)
         np.testing.assert_allclose(data["zspan"][i], [z.min() / (h / 2), z.max() / (h / 2)], atol=1e-12)
+        np.testing.assert_allclose(data["hcoc"][i], [pts[:, 2].mean() / h], atol=1e-12)
         assert data["zspan"][i, 0] <= data["zspan"][i, 1]
         assert np.all(np.abs(data["rcoc"][i]) <= 0.5 + 1e-6)  # the contacts lie on the object
         checked += 1
@@ -144,6 +146,7 @@ def test_extra_features_of_a_hand_made_grasp_and_of_no_hand():
     f = extra_features(size, [[0.04, 0.0, -0.02], [-0.04, 0.0, 0.0]], [[0.04, 0.01, 0.045], [0.0, 0.0, -0.05]])
     np.testing.assert_allclose(f["rcoc"], [0.0, 0.0, -0.01 / 0.10])
     np.testing.assert_allclose(f["zspan"], [-1.0, 0.9])  # a fingertip at the base, one 5 mm below the top
+    np.testing.assert_allclose(f["hcoc"], [-0.01 / 0.10])  # the contacts' centre 1 cm below the middle
     with pytest.raises(DimensionError, match="contact or fingertip"):
         extra_features(size, np.zeros((0, 3)), np.zeros((0, 3)))
 

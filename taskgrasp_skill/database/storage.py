@@ -459,13 +459,17 @@ def load_features(db_dir: str | os.PathLike, hand: str, task: str | None = None,
                           target)
 
 
-def feature_variables(hand: str, target: str | None = "T", extra: bool = False) -> list:
-    """The `bn.Variable`s of `hand`'s Fig. 9 features (and EXTRA_FEATURES if `extra`; + a binary target (0, 1)
-    named `target`)."""
+def feature_variables(hand: str, target: str | None = "T", extra: Sequence[str] = ()) -> list:
+    """The `bn.Variable`s of `hand`'s Fig. 9 features (then the EXTRA_FEATURES named in `extra`, in that order;
+    + a binary target (0, 1) named `target`)."""
     from taskgrasp_skill.bn import Variable
 
+    if isinstance(extra, str):
+        raise InvalidInputError(f"extra must be a sequence of feature names; got the string {extra!r}")
+    for name in extra:
+        check_name("extra feature", name, [f.name for f in EXTRA_FEATURES])
     out = []
-    for f in features_for(get_hand(hand).dof) + (EXTRA_FEATURES if extra else ()):
+    for f in features_for(get_hand(hand).dof) + tuple(f for name in extra for f in EXTRA_FEATURES if f.name == name):
         out.append(Variable.discrete(f.name, OBJECT_CLASSES) if f.discrete else Variable.continuous(f.name, f.dim))
     if target is not None:
         out.append(Variable.discrete(target, (0, 1)))
