@@ -117,6 +117,24 @@ def test_robot_full_networks_see_the_extra_features_as_children_of_t_and_the_cla
                      progress=False)
 
 
+def test_the_command_line_names_each_hands_extra_features(small_db, tmp_path, capsys):
+    from taskgrasp_skill.cli import main
+
+    out = tmp_path / "m"
+    assert main(["train", "--db", str(small_db), "--out", str(out), "--hand", "sdh", "--quiet",
+                 "--robot-extra-features", "sdh=hcoc,zspan", "armar"]) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["hands"]["sdh"]["extra_features"] == ["hcoc", "zspan"]
+    assert manifest["robot_extra_features"]["armar"] == ["rcoc", "zspan", "hcoc"]  # a bare name: its defaults
+    for net in HandModels.load(out / "sdh" / "full", "sdh").networks.values():
+        assert {"hcoc", "zspan"} <= set(net.variables_) and "rcoc" not in net.variables_
+    capsys.readouterr()
+    assert main(["train", "--db", str(small_db), "--out", str(tmp_path / "x"), "--hand", "sdh",
+                 "--robot-extra-features", "sdh=height"]) == 2
+    assert "unknown extra feature 'height'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()  # refused before anything is written
+
+
 def test_training_some_hands_keeps_the_other_hands_entries(small_db, tmp_path):
     """A models folder may mix hands trained at different times; each entry says what it was trained with."""
     out = tmp_path / "m"
