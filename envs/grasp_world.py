@@ -11,12 +11,13 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from taskgrasp_skill.envs.objects.base import ObjectInstance
-from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
+from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, STAND_CONAFFINITY, STAND_CONTYPE, PhysicsSettings
 from taskgrasp_skill.envs.render import add_studio
 from taskgrasp_skill.envs.transforms import invert, matrix_to_pose, matrix_to_quat_wxyz, pose_to_matrix
 from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, SimulationError
@@ -33,6 +34,16 @@ def _quat_mul(a, b) -> tuple[float, ...]:
     out = np.zeros(4)
     mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
     return tuple(float(v) for v in out)
+
+
+class Support(NamedTuple):
+    """A static box an object rests on, in the object's frame; `stand`: the object stands on its rim on it and
+    meets it with its rest plates only (`ObjectInstance.body_element(on_rim=True)`)."""
+
+    center: Sequence[float]
+    half_sizes: Sequence[float]
+    quat: Sequence[float]  # wxyz
+    stand: bool = False
 
 
 @dataclass(frozen=True)
@@ -61,10 +72,10 @@ class GraspWorld:
     """One hand (floating) and one object (free body) with the package's physics settings."""
 
     def __init__(self, hand: HandSpec | str, obj: ObjectInstance, physics: PhysicsSettings = DEFAULT_PHYSICS,
-                 supports: Sequence[tuple[Sequence[float], Sequence[float], Sequence[float]]] = (),
-                 rest: np.ndarray | None = None):
-        """`supports`: static boxes (centre, half-sizes, wxyz quaternion; object frame) the object rests on,
-        such as a table top or a riser, so that fingers meet them as they would in the robot's scene.
+                 supports: Sequence[Support | tuple] = (), rest: np.ndarray | None = None):
+        """`supports`: static boxes (`Support`s, or (centre, half-sizes, wxyz quaternion) in the object frame)
+        the object rests on, such as a table top or a riser, so that fingers meet them as they would in the
+        robot's scene; if one is a `stand`, the object stands on its rim on it, through its rest plates.
         `rest`: the object's resting rotation under gravity (3x3, world from object; default upright), as an
         upside-down mug rests; the object then sits at the origin turned so, and `world_T_object` maps
         object-frame poses (a grasp's palm) into this world."""
@@ -80,19 +91,22 @@ class GraspWorld:
                 raise InvalidInputError("rest must be a rotation matrix (orthonormal, determinant +1)")
             self.world_T_object[:3, :3] = R
         self._rest_quat = matrix_to_quat_wxyz(self.world_T_object[:3, :3])
-        supports = [(self.world_T_object[:3, :3] @ np.asarray(c, float), h, _quat_mul(self._rest_quat, q))
-                    for c, h, q in supports]
+        supports = [Support(*s) for s in supports]
+        on_rim = any(s.stand for s in supports)
+        supports = [Support(self.world_T_object[:3, :3] @ np.asarray(c, float), h, _quat_mul(self._rest_quat, q), st)
+                    for c, h, q, st in supports]
         self.physics = physics
         root = ET.Element("mujoco", model=f"grasp_{self.hand.name}_{obj.object_class}")
         ET.SubElement(root, "compiler", angle="radian", autolimits="true")
         root.append(physics.option_element())
         world = ET.SubElement(root, "worldbody")
         add_studio(root, floor_z=None)  # sky and lights only: pictures of trials are readable
-        world.append(obj.body_element(OBJECT, physics))
-        for k, (c, h, q) in enumerate(supports):
+        world.append(obj.body_element(OBJECT, physics, on_rim=on_rim))
+        for k, (c, h, q, stand) in enumerate(supports):
+            masks = {"contype": str(STAND_CONTYPE), "conaffinity": str(STAND_CONAFFINITY)} if stand else {}
             ET.SubElement(world, "geom", name=f"support_{k}", type="box", pos=" ".join(f"{v:.6g}" for v in c),
                           size=" ".join(f"{v:.6g}" for v in h), quat=" ".join(f"{v:.6g}" for v in q),
-                          rgba="0.55 0.57 0.6 1", friction="1 0.005 0.0001")
+                          rgba="0.55 0.57 0.6 1", friction="1 0.005 0.0001", **masks)
         # While the fingers close, the object is pinned to its start pose by a soft weld (as a static object in
         # a grasp planner): with gravity off and nothing else holding it, the first finger to touch would
         # push it away. It is released and left to settle before the hold test. An object on supports is not

@@ -33,10 +33,10 @@ from robosuite.models.arenas import TableArena
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.observables import Observable, sensor
 
-from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld
+from taskgrasp_skill.envs.grasp_world import Contact, GraspWorld, Support
 from taskgrasp_skill.envs.objects import OBJECT_CLASSES, ObjectInstance, get_generator, make_object
 from taskgrasp_skill.envs.objects.robosuite_object import TaskGraspObject
-from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, PhysicsSettings
+from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, STAND_CONAFFINITY, STAND_CONTYPE, PhysicsSettings
 from taskgrasp_skill.envs.transforms import invert, matrix_to_pose, pose_to_matrix, transform_points
 from taskgrasp_skill.exceptions import InvalidInputError, check_name
 from taskgrasp_skill.features import TASKS
@@ -273,6 +273,12 @@ class TaskGraspImitation(ManipulationEnv):
         self.human = get_hand("human")
         self.demo: DemoGrasp | None = None
         self.demo_frames: list[tuple[np.ndarray, np.ndarray]] = []
+        # fast_substeps: a control period's later substeps recompute the arm torques alone (`_pre_action`),
+        # bit for bit as robosuite's controllers would; False runs robosuite's own code at every substep
+        self.fast_substeps = True
+        self._substep_key: tuple = ()
+        self._substep_fn = None
+        self._later = None
         super().__init__(
             robots=robots,
             gripper_types=gripper_name(robot_hand),
@@ -301,8 +307,8 @@ class TaskGraspImitation(ManipulationEnv):
         seeds = self.rng.integers(0, 10_000, size=len(self.object_classes))
         self.instances = [make_object(c, int(s)) for c, s in zip(self.object_classes, seeds)]
         self.yaws = self.rng.uniform(-0.4, 0.4, size=len(self.instances))
-        self.objects = [TaskGraspObject(f"{c}{i}", inst) for i, (c, inst) in enumerate(zip(self.object_classes,
-                                                                                          self.instances))]
+        self.objects = [TaskGraspObject(f"{c}{i}", inst, on_rim=c in self.upside_down)
+                        for i, (c, inst) in enumerate(zip(self.object_classes, self.instances))]
         self.demo = self._draw_demo()
         self.demo_instance = self.demo.instance() if self.demo else None
         extra = [TaskGraspObject("demo_object", self.demo_instance)] if self.demo else []
@@ -323,14 +329,15 @@ class TaskGraspImitation(ManipulationEnv):
             ET.SubElement(world, "body", name="demo_anchor", mocap="true", pos=f"{cx} {cy} {z}")
         for i, (inst, (x, y), yaw) in enumerate(zip(self.instances, self.slots, self.yaws)):
             c, sn = np.cos(yaw), np.sin(yaw)
-            for k, (xy, half, top) in enumerate(riser_supports(inst, inst.object_class in self.upside_down,
-                                                                    inst.object_class in self.on_side)):
+            on_rim = inst.object_class in self.upside_down
+            masks = ({"contype": str(STAND_CONTYPE), "conaffinity": str(STAND_CONAFFINITY)} if on_rim else {})
+            for k, (xy, half, top) in enumerate(riser_supports(inst, on_rim, inst.object_class in self.on_side)):
                 height = self.riser_height + top + 0.5 * inst.size[2]
                 cx, cy = x + c * xy[0] - sn * xy[1], y + sn * xy[0] + c * xy[1]
                 ET.SubElement(world, "geom", name=f"riser{i}_{k}", type="box",
                               pos=f"{cx} {cy} {TABLE_TOP + 0.5 * height}", quat=f"{np.cos(yaw / 2)} 0 0 {np.sin(yaw / 2)}",
                               size=f"{half[0]} {half[1]} {0.5 * height}", rgba="0.55 0.57 0.6 1",
-                              friction="1 0.005 0.0001")
+                              friction="1 0.005 0.0001", **masks)
         add_hand(root, world, self.human, "floating", HUMAN, self.physics, pos=(0.5, 0.8, 1.6))
         for el in world:
             self.model.worldbody.append(el)
@@ -411,6 +418,7 @@ class TaskGraspImitation(ManipulationEnv):
 
     # ---- reset: place objects, demonstrate ----------------------------------------------------
     def _reset_internal(self):
+        self._later = None  # the substeps' shortcut belongs to the sim and controllers a reset replaces
         super()._reset_internal()
         d = self.sim.data._data
         for obj, (x, y), yaw in zip(self.objects, self.slots, self.yaws):
@@ -637,7 +645,8 @@ class TaskGraspImitation(ManipulationEnv):
         return None
 
     def _supports(self, index: int, body: int) -> tuple:
-        """The table top and the object's riser blocks as boxes (centre, half-sizes, wxyz quat), object frame."""
+        """The table top and the object's riser blocks as `Support` boxes in the object's frame (a stand it meets
+        with its rim plates flagged so)."""
         m, d = self.sim.model._model, self.sim.data._data
         obj_T_world = invert(self.body_pose(body))
         out = []
@@ -648,7 +657,8 @@ class TaskGraspImitation(ManipulationEnv):
                 world_T_geom[:3, :3] = d.geom_xmat[g].reshape(3, 3)
                 world_T_geom[:3, 3] = d.geom_xpos[g]
                 pos, quat = matrix_to_pose(obj_T_world @ world_T_geom)
-                out.append((tuple(pos), tuple(m.geom_size[g]), tuple(quat)))
+                stand = bool(m.geom_contype[g] == STAND_CONTYPE and m.geom_conaffinity[g] == STAND_CONAFFINITY)
+                out.append(Support(tuple(pos), tuple(m.geom_size[g]), tuple(quat), stand))
         return tuple(out)
 
     def arm_q(self) -> np.ndarray:
@@ -720,26 +730,37 @@ class TaskGraspImitation(ManipulationEnv):
         mujoco.mj_forward(m, d)
 
     def rehearse_step(self, action: np.ndarray) -> None:
-        """One control period of the physics under `action`, as `step` runs it, without observations or counters.
-
-        The first substep runs robosuite's controllers (`_pre_action`: goals, proprioception); the later ones,
-        which robosuite spends mostly on controller bookkeeping the torques never read (site Jacobians, action
-        limits), recompute the arm torques only (`_substep_control`), bit for bit as robosuite would.
-        """
-        later = self._substep_control()
+        """One control period of the physics under `action`, as `step` runs it, without observations or counters."""
         for i in range(int(self.control_timestep / self.model_timestep)):  # robosuite's MujocoEnv.step, physics only
             if self.lite_physics:
                 self.sim.step1()
             else:
                 self.sim.forward()
-            if i == 0 or later is None:
-                self._pre_action(action, i == 0)
-            else:
-                later()
+            self._pre_action(action, i == 0)
             if self.lite_physics:
                 self.sim.step2()
             else:
                 self.sim.step()
+
+    def _pre_action(self, action, policy_step=False):
+        """robosuite's controllers at a control period's first substep (goals, proprioception); at the later
+        ones, which robosuite spends mostly on controller bookkeeping the torques never read (site Jacobians,
+        action limits), the arm torques alone (`_substep_control`), bit for bit as robosuite would, unless
+        `fast_substeps` is off or the controllers are not those this env configures."""
+        if policy_step or self._later is None:
+            super()._pre_action(action, policy_step)
+            if policy_step:
+                self._later = self._cached_substep_control() if self.fast_substeps else None
+            return
+        self._later()
+
+    def _cached_substep_control(self):
+        """`_substep_control`, made again only when the sim or the controllers were rebuilt (a reset does both)."""
+        key = (self.sim.model._model, self.sim.data._data,
+               *(c for r in self.robots for c in (r.composite_controller, *r.part_controllers.values())))
+        if len(key) != len(self._substep_key) or any(a is not b for a, b in zip(key, self._substep_key)):
+            self._substep_key, self._substep_fn = key, self._substep_control()
+        return self._substep_fn
 
     def _substep_control(self):
         """The controls of a control period's later substeps, or None where robosuite's own code must run.
@@ -769,18 +790,24 @@ class TaskGraspImitation(ManipulationEnv):
                     continue
                 if type(c) is not JointPositionController or c.interpolator is not None or c.impedance_mode != "fixed":
                     return None
-                act = r._ref_actuators_indexes_dict[part]
-                arms.append((c, act, m.actuator_ctrlrange[act, 0], m.actuator_ctrlrange[act, 1]))
+                act = np.asarray(r._ref_actuators_indexes_dict[part])
+                qp, qv = np.asarray(c.qpos_index), np.asarray(c.qvel_index)
+                # the mass matrix block as robosuite takes it, M[qv, :][:, qv]: a Fortran-ordered copy (the
+                # layout decides how BLAS sums, so the same layout gives the same bits), sliced when it can be
+                run = np.array_equal(qv, np.arange(qv[0], qv[0] + len(qv)))
+                block = (slice(qv[0], qv[0] + len(qv)),) * 2 if run else np.ix_(qv, qv)
+                arms.append((c, act, qp, qv, block, np.array(c.kp), np.asarray(c.kd),
+                             m.actuator_ctrlrange[act, 0], m.actuator_ctrlrange[act, 1]))
         full_m = np.empty((m.nv, m.nv))
 
         def control() -> None:
+            # JointPositionController.run_controller's and control()'s operations, each on the same operands
+            # (kp, kd, index arrays prepared once: they are constant within a period), so the same bits
             mujoco.mj_fullM(m, full_m, d.qM)
-            for c, act, low, high in arms:  # JointPositionController.run_controller's and control()'s operations
-                error = np.array(c.goal_qpos) - np.array(d.qpos[c.qpos_index])
-                velocity_error = -np.array(d.qvel[c.qvel_index])
-                desired = np.multiply(np.array(error), np.array(c.kp)) + np.multiply(velocity_error, c.kd)
-                torques = np.dot(full_m[c.qvel_index, :][:, c.qvel_index], desired) + d.qfrc_bias[c.qvel_index]
-                d.ctrl[act] = np.clip(torques, low, high)
+            for c, act, qp, qv, block, kp, kd, low, high in arms:
+                desired = (np.asarray(c.goal_qpos) - d.qpos[qp]) * kp + (-d.qvel[qv]) * kd
+                torques = np.dot(np.asfortranarray(full_m[block]), desired) + d.qfrc_bias[qv]
+                d.ctrl[act] = np.minimum(np.maximum(torques, low), high)
 
         return control
 

@@ -20,6 +20,15 @@ import numpy as np
 # collide with everything else; objects and the table collide with everything.
 HAND_CONTYPE, HAND_CONAFFINITY = 2, 1
 WORLD_CONTYPE, WORLD_CONAFFINITY = 1, 3
+# An object standing on its rim (the upturned mug) touches its stand through rest plates only: a few
+# box-box contacts instead of four or more for each of the rim's wall segments (72 of the scene's 90
+# resting contacts, a third of a physics step). The stand keeps colliding with hands, robot and other
+# objects (bit 1 and its contype 4 against their conaffinity 1 or 3); the object's own geoms keep colliding
+# with all of those and with the table, but not with its stand (contype 8 meets no conaffinity of the
+# stand, and the stand's contype 4 none of theirs); the plates touch nothing but the stand.
+STAND_CONTYPE, STAND_CONAFFINITY = 4, 3
+ON_RIM_CONTYPE, ON_RIM_CONAFFINITY = 8, 3
+REST_PLATE_CONTYPE, REST_PLATE_CONAFFINITY = 0, 4
 
 
 @dataclass(frozen=True)

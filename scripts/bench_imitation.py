@@ -11,7 +11,7 @@ and robosuite floor).
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
         [--seed 1000] [--models DIR] [--upside-down [CLASS ...]] [--on-side CLASS ...] [--face-points F ...]
         [--check-advance M] [--rehearse K] [--rehearse-pool {stable,closed}] [--decision {bayes,map}]
-        [--object-prior {table,database}] [--seeds S ...]
+        [--object-prior {table,database}] [--seeds S ...] [--plan-workers N]
 
 The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
 given: all upright), `--on-side` (the classes lying on their side on rails; they leave the upside-down
@@ -89,12 +89,16 @@ def main() -> None:
                     help="the grasps the rehearsal may try: those the check held (default) or every one it closed")
     ap.add_argument("--decision", choices=("bayes", "map"), default=None,
                     help="serve the goal distribution or t* alone (default: the hand's, skill.HAND_DEFAULTS)")
+    ap.add_argument("--plan-workers", type=int, default=1,
+                    help="processes each episode's planning is spread over (TaskGraspSkill(plan_workers=); default 1: "
+                         "the episodes are spread over --workers instead)")
     ap.add_argument("--object-prior", choices=("table", "database"), default=None,
                     help="the prior over objects in p(o | t): uniform over the table (default) or the network's own")
     args = ap.parse_args()
     from taskgrasp_skill.envs.imitation import UPSIDE_DOWN, check_presentation
     from taskgrasp_skill.loop import EpisodeOutcome, summarize
     from taskgrasp_skill.planner import check_face_points
+    from taskgrasp_skill.parallel import check_workers
     from taskgrasp_skill.skill import check_check_advance, check_rehearse
 
     scene, skill_options = {}, {}
@@ -114,6 +118,8 @@ def main() -> None:
         skill_options["decision"] = args.decision
     if args.object_prior is not None:
         skill_options["object_prior"] = args.object_prior
+    if args.plan_workers != 1:
+        skill_options["plan_workers"] = check_workers(args.plan_workers)
 
     results = {}
     for robot in args.robots:

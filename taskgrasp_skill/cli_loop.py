@@ -6,7 +6,20 @@ import argparse
 import json
 from pathlib import Path
 
+from taskgrasp_skill.parallel import available_cpus
+
 ROBOTS = ("sdh", "armar", "both")
+
+
+def _workers(text: str) -> int:
+    """argparse type: a worker count, an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -43,7 +56,7 @@ def _imitate(args: argparse.Namespace) -> int:
     models = Path(args.models) if args.models else default_models_dir()
     robots = ("sdh", "armar") if args.robot == "both" else (args.robot,)
     demos = load_demos(models)
-    skills = {r: TaskGraspSkill(r, models, seed=args.seed) for r in robots}
+    skills = {r: TaskGraspSkill(r, models, seed=args.seed, plan_workers=args.plan_workers) for r in robots}
     outcomes = {r: [] for r in robots}
     rng = np.random.default_rng(args.seed)
     recorder = EpisodeRecorder(args.rrd) if args.rrd else None
@@ -118,6 +131,9 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-constraints", action="store_true", help="perceive no constraint features (partial)")
     p.add_argument("--upright", action="store_true", help="stand the mug upright (the default table turns it over)")
     p.add_argument("--json", default=None, help="also write every outcome to this JSON file")
+    p.add_argument("--plan-workers", type=_workers, default=available_cpus(), metavar="N",
+                   help="processes the planning's simulated grasps and rehearsals are spread over (default: the "
+                        "CPUs available, here %(default)s; the plan is the same for any N)")
     p.add_argument("--verbose", action="store_true", help="print each episode's outcome")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_imitate)

@@ -21,11 +21,14 @@ also lets the skill try a motion and undo it (`RehearsalWorld`: `rehearsal()`, `
 `rehearse_step`, and the robot's contacts and palm) gets the rehearsal: before committing, the skill runs
 the approach, close, lift and hold of its best few simulated grasps with the robot itself, undoes them, and
 chooses on what the robot did (`TaskGraspSkill(rehearse=)`, `choose_by_rehearsal`). On a real robot that world is its
-simulated twin.
+simulated twin. The approaches, the check's simulated closes and the rehearsals each start from one state and
+leave it as they found it, so `TaskGraspSkill(plan_workers=N)` runs them in N forked processes
+(`parallel.fork_map`) and gets the serial plan bit for bit.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
@@ -41,6 +44,7 @@ from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, Simula
 from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS, canonical_quaternion, extra_features, features_for
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
 from taskgrasp_skill.kinematics import ArmKinematics, IKResult
+from taskgrasp_skill.parallel import check_workers, fork_map
 from taskgrasp_skill.planner import GraspHypothesis, check_face_points, plan_grasps, start_distance
 from taskgrasp_skill.train import HandModels, default_models_dir
 from taskgrasp_skill.trials import compute_features, volume_samples
@@ -107,8 +111,9 @@ class Candidate:
     instance: ObjectInstance
     world_T_object: np.ndarray
     body: int = -1
-    # boxes the object rests on (table top, riser), as (centre, half-sizes, wxyz quaternion) in its frame:
-    # the simulated grasps meet them as the executed one will
+    # boxes the object rests on (table top, riser), as `grasp_world.Support`s (centre, half-sizes, wxyz
+    # quaternion in its frame; a stand it meets with its rim plates): the simulated grasps meet them as the
+    # executed one will
     supports: tuple = ()
     # how it rests under gravity, if not upright (3x3, world-aligned from object, yaw aside): an upside-down mug
     rest: np.ndarray | None = None
@@ -306,8 +311,12 @@ class TaskGraspSkill:
         rehearse: int | None = None,
         rehearse_pool: str | None = None,
         object_prior: str = "table",
+        plan_workers: int = 1,
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
+        # plan_workers: processes the simulated check's closes and the rehearsals are spread over (forked
+        # copies of this one, `parallel.fork_map`); the plan is the serial one bit for bit, only sooner
+        self.plan_workers = check_workers(plan_workers)
         # rehearse: how many of the best simulated grasps are tried with the robot itself in the world's physics
         # (undone after, `RehearsalWorld`) before the choice, which is then made on what the robot would do. The
         # check's floating hand closes on a weld, the arm is compliant: its palm stops millimetres short, and
@@ -490,18 +499,22 @@ class TaskGraspSkill:
         weights = np.array([h.weight for h in plan])
         picks = self.rng.choice(len(plan), size=min(self.n_hypotheses, len(plan)), replace=False,
                                 p=weights / weights.sum())
-        out, actions = [], []
-        for k in picks:
-            h = plan[int(k)]
-            pre = self.hand.preshape(h.preshape)
+
+        def approach(k: int) -> tuple[np.ndarray, float] | None:
+            """Where the hypothesis' approach first touches (collision queries) and the palm's gap there."""
+            h = plan[k]
             world.reset()
-            trigger = world.approach(h.start_pose(start_distance(obj)), np.asarray(pre.open))
-            if trigger is None:
+            trigger = world.approach(h.start_pose(start_distance(obj)), np.asarray(self.hand.preshape(h.preshape).open))
+            return None if trigger is None else (trigger, world.palm_gap())
+
+        out, actions = [], []
+        for k, found in zip(picks, fork_map(approach, [int(k) for k in picks], self.plan_workers)):
+            if found is None:
                 continue
-            advance = world.palm_gap()
+            trigger, advance = found
             actions.append((_quat(trigger), trigger[:3, 3] / np.linalg.norm(trigger[:3, 3]),
                             np.linalg.norm(trigger[:3, 3] + advance * trigger[:3, 2])))
-            out.append(GraspChoice(h, trigger, advance, 0.0))
+            out.append(GraspChoice(plan[int(k)], trigger, advance, 0.0))
         if not out:
             raise InvalidInputError(f"no grasp hypothesis reaches the {obj.object_class}")
         # every reached hypothesis scored at once (the object's evidence is shared, the action's per row)
@@ -569,25 +582,29 @@ class TaskGraspSkill:
                     raise
                 break
             ranked += batch
-            attempts, simulated = 0, 0
-            for g in batch:
-                if attempts >= self.max_ik_attempts or simulated >= self.n_simulated:
-                    break
-                z = (candidate.world_T_object @ g.object_T_palm)[:3, 2]
-                # cheap geometric screens before any IK: a palm moving upwards comes from under the table; a
-                # sideways approach that does not point away from the robot needs the arm to reach round the
-                # object (the Panda cannot: IK fails on nearly all of them, at ~30 ms each)
-                if z[2] > 0.5:
-                    g.reason = "approach from below the table"
-                    continue
-                if np.linalg.norm(z[:2]) > 0.6 and float(z[:2] @ towards) < 0.3 * np.linalg.norm(z[:2]):
-                    g.reason = "sideways approach from beyond the object"
-                    continue
-                attempts += 1
-                if self._reach(candidate, g, base_T_world, q0, world, attempts):
-                    reachable.append(g)
-                    simulated += 1
-                    self._simulate(sim, samples, candidate.instance, g, weights)
+            # in ranking order: cheap geometric screens, then IK and collision checks, then a simulated close
+            # of each reachable one, until `n_simulated` closed or `max_ik_attempts` IK attempts made
+            screens = [self._screen(candidate, g, towards) for g in batch]
+            queue = [i for i, why in enumerate(screens) if not why][: self.max_ik_attempts]
+            attempt = {i: n + 1 for n, i in enumerate(queue)}  # the IK's seed: its place among the attempts
+            end, simulated, done = len(batch), 0, 0
+            while done < len(queue) and simulated < self.n_simulated:
+                # a block can close no more than are still wanted, so nothing is tried that the serial loop
+                # would not try; its grasps run in parallel (each starts from the same state, and leaves it)
+                block = queue[done: done + self.n_simulated - simulated]
+                tried = fork_map(lambda i: self._reach_and_simulate(candidate, batch[i], attempt[i], base_T_world,
+                                                                    q0, world, sim, samples, weights),
+                                 block, self.plan_workers)
+                for i, g in zip(block, tried):
+                    batch[i].__dict__.update(g.__dict__)
+                    simulated += g.feasible
+                done += len(block)
+                if simulated >= self.n_simulated or done == self.max_ik_attempts:
+                    end = block[-1] + 1  # where the serial loop stopped
+            for i in range(end):
+                if screens[i]:
+                    batch[i].reason = screens[i]
+            reachable += [batch[i] for i in queue[:done] if batch[i].feasible]
             if any(g.stable for g in reachable):
                 break
         if not reachable:
@@ -598,6 +615,30 @@ class TaskGraspSkill:
         # separates the car grasps whose fingers reach the wheels from those that leave them free
         pool = [g for g in reachable if g.stable] or reachable
         return ranked, selection_order(pool)[0]
+
+    @staticmethod
+    def _screen(candidate: Candidate, g: GraspChoice, towards: np.ndarray) -> str:
+        """Why `g` is not worth an IK attempt ('' if it is): cheap geometric screens of its approach direction.
+
+        A palm moving upwards comes from under the table; a sideways approach that does not point away from
+        the robot needs the arm to reach round the object (the Panda cannot: IK fails on nearly all of them,
+        at ~30 ms each).
+        """
+        z = (candidate.world_T_object @ g.object_T_palm)[:3, 2]
+        if z[2] > 0.5:
+            return "approach from below the table"
+        if np.linalg.norm(z[:2]) > 0.6 and float(z[:2] @ towards) < 0.3 * np.linalg.norm(z[:2]):
+            return "sideways approach from beyond the object"
+        return ""
+
+    def _reach_and_simulate(self, candidate: Candidate, g: GraspChoice, attempt: int, base_T_world: np.ndarray,
+                            q0: np.ndarray, world: SkillWorld, sim: GraspWorld, samples: np.ndarray,
+                            weights: dict[str, float]) -> GraspChoice:
+        """A copy of `g` with its reach checked (`_reach`) and, if reachable, its close simulated (`_simulate`)."""
+        g = copy.deepcopy(g)
+        if self._reach(candidate, g, base_T_world, q0, world, attempt):
+            self._simulate(sim, samples, candidate.instance, g, weights)
+        return g
 
     def _reach(self, candidate: Candidate, g: GraspChoice, base_T_world: np.ndarray, q0: np.ndarray,
                world: SkillWorld, attempt: int) -> bool:
@@ -752,8 +793,11 @@ class TaskGraspSkill:
         others = selection_order(pool) if pool else []
         samples = volume_samples(candidate.instance)
         tried = [chosen] + others[: self.rehearse - 1]
-        for g in tried:
-            self._rehearse(world, candidate, g, weights, samples)
+        # each rehearsal starts from the episode's state and undoes itself: they run in parallel
+        rehearsals = fork_map(lambda g: self._rehearse(world, candidate, g, weights, samples), tried,
+                              self.plan_workers)
+        for g, r in zip(tried, rehearsals):
+            g.rehearsed = r
         held = [g for g in tried if g.rehearsed.held]
         held = selection_order(held, rehearsed=True) if held else []
         for g in held:  # in the rule's order, the first whose way to the pregrasp pushes nothing

@@ -644,25 +644,35 @@ def test_a_rehearsal_leaves_the_episode_as_it_was():
 
 
 @pytest.mark.parametrize("hand", ["sdh", "armar"])
-def test_a_rehearsal_step_is_robosuites_step_bit_for_bit(hand):
-    """`rehearse_step`'s own torques for the later substeps give the physics robosuite's `step` gives: twin
-    envs, one stepped by robosuite, one by `rehearse_step`, under a moving arm and closing fingers."""
+def test_the_substeps_shortcut_is_robosuites_step_bit_for_bit(hand):
+    """The later substeps' own arm torques (`fast_substeps`, in `step` and `rehearse_step`) give the physics
+    robosuite's controllers give at every substep: three twin envs, one stepped by robosuite's own code
+    (`fast_substeps=False`), one by `step`, one by `rehearse_step`, under a moving arm and closing fingers, and
+    again after a reset (which rebuilds the sim and the controllers the shortcut reads)."""
     demos = load_demos(MODELS)
-    env, twin = (robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=hand, demos=demos, seed=9)
-                 for _ in range(2))
-    for e in (env, twin):
-        e.reset()
-    assert env._substep_control() is not None  # the shortcut is what runs below
-    q_home, f_open = env.arm_q(), env.finger_q()
-    for k in range(12):
-        action = np.concatenate([q_home + 0.04 * k * np.sin(np.arange(len(q_home)) + k),
-                                 np.full(len(f_open), 1.0 if k > 5 else -1.0)])
-        env.step(action)
-        twin.rehearse_step(action)
-        np.testing.assert_array_equal(_physics_state(twin), _physics_state(env))
-    assert np.abs(env.arm_q() - q_home).max() > 0.05
-    env.close()
-    twin.close()
+    ref, env, twin = (robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=hand, demos=demos, seed=9)
+                      for _ in range(3))
+    ref.fast_substeps = False
+    for _ in range(2):
+        for e in (ref, env, twin):
+            e.reset()
+        assert env._substep_control() is not None  # the shortcut is what runs below
+        q_home, f_open = env.arm_q(), env.finger_q()
+        for k in range(12):
+            action = np.concatenate([q_home + 0.04 * k * np.sin(np.arange(len(q_home)) + k),
+                                     np.full(len(f_open), 1.0 if k > 5 else -1.0)])
+            obs_ref, *_ = ref.step(action)
+            obs, *_ = env.step(action)
+            twin.rehearse_step(action)
+            assert obs.keys() == obs_ref.keys()
+            for key in obs:  # an agent sees the same observations
+                np.testing.assert_array_equal(obs[key], obs_ref[key])
+            np.testing.assert_array_equal(_physics_state(env), _physics_state(ref))
+            np.testing.assert_array_equal(_physics_state(twin), _physics_state(ref))
+        assert ref._later is None and env._later is not None  # each ran the path it was meant to
+        assert np.abs(env.arm_q() - q_home).max() > 0.05
+    for e in (ref, env, twin):
+        e.close()
 
 
 @pytest.mark.parametrize("pool", ["stable", "closed"])
@@ -730,6 +740,49 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
         clear = [g for g in order if id(g) not in blocked]
         assert best is (clear[0] if clear else order[0])
     env.close()
+
+
+def test_planning_spread_over_workers_is_the_serial_plan(monkeypatch):
+    """With plan_workers=2 the simulated closes and the rehearsals run partly in a forked copy of the process;
+    every grasp comes out as planned serially (the same checks, verdicts and rehearsals), the same grasp is
+    chosen, and the episode's physics after planning is the serial one bit for bit."""
+    import os
+
+    real_rehearse = TaskGraspSkill._rehearse
+
+    def rehearse_where(self, *args):  # which process rehearsed, carried back with the result
+        r = real_rehearse(self, *args)
+        r.pid = os.getpid()
+        return r
+
+    monkeypatch.setattr(TaskGraspSkill, "_rehearse", rehearse_where)
+    demos = load_demos(MODELS)
+    plans, states = {}, {}
+    for workers in (1, 2):
+        env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", demos=demos, seed=11)
+        env.reset()
+        skill = TaskGraspSkill("sdh", MODELS, seed=3, n_hypotheses=120, n_simulated=8, rehearse=4,
+                               plan_workers=workers)
+        skill.observe(env.demo_observation)
+        plans[workers] = skill.plan_episode(env)
+        states[workers] = _physics_state(env)
+        env.close()
+    serial, parallel = plans[1], plans[2]
+    assert parallel.grasp is not None and len(serial.grasps) == len(parallel.grasps)
+    pids = {g.rehearsed.pid for g in parallel.grasps if g.rehearsed is not None}
+    assert os.getpid() in pids and len(pids) == 2  # rehearsed here and in a child
+    for a, b in zip(serial.grasps, parallel.grasps):
+        assert (a.reason, a.feasible, a.stable, a.quality) == (b.reason, b.feasible, b.stable, b.quality)
+        np.testing.assert_array_equal(a.object_T_palm, b.object_T_palm)
+        if a.feasible:
+            np.testing.assert_array_equal(a.q_grasp, b.q_grasp)
+        # the networks' sums may round in another order between two skills (test above): 1e-9
+        np.testing.assert_allclose(a.affordance, b.affordance, rtol=1e-9)
+        assert (a.rehearsed is None) == (b.rehearsed is None)
+        if a.rehearsed is not None:
+            assert (a.rehearsed.held, a.rehearsed.lifted) == (b.rehearsed.held, b.rehearsed.lifted)
+    assert serial.grasps.index(serial.grasp) == parallel.grasps.index(parallel.grasp)
+    np.testing.assert_array_equal(states[1], states[2])
 
 
 @pytest.mark.parametrize("obstacle", [False, True])

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from taskgrasp_skill.envs.grasp_world import GraspWorld
+from taskgrasp_skill.envs.grasp_world import GraspWorld, Support
 from taskgrasp_skill.envs.imitation import riser_supports
 from taskgrasp_skill.envs.objects import OBJECT_CLASSES, make_object
 
@@ -44,19 +44,87 @@ def test_an_object_on_its_supports_rests_under_gravity(cls):
         assert (drop > 0.5) if expect_fall else (abs(drop) < 0.003), (cls, supported, drop)
 
 
-def _upside_down_world(with_stand: bool) -> GraspWorld:
-    """A mug turned upside down in the grasp world, on its stand as the robot's scene builds it (or on nothing)."""
+def _upside_down_world(with_stand: bool, plates: bool = True, table: float | None = None,
+                       aside: float = 0.0) -> GraspWorld:
+    """A mug turned upside down in the grasp world, on its stand as the robot's scene builds it (or on nothing):
+    met through its rest plates (a `Support` marked `stand`, as the robot's scene makes it) or, `plates=False`,
+    by its rim's wall boxes themselves; `table`: a table top that far under the stand's top, too; `aside`: the
+    stand moved that far along x, from under the mug."""
     from taskgrasp_skill.envs.imitation import Q_UPSIDE_DOWN, R_UPSIDE_DOWN
 
     obj = make_object("mug", 4)
     supports = []
+    # the stand comes in the world-aligned resting frame; GraspWorld takes supports in the object's frame
+    q_object_from_rest = (Q_UPSIDE_DOWN[0], *(-Q_UPSIDE_DOWN[1:]))
     if with_stand:
-        # the stand comes in the world-aligned resting frame; GraspWorld takes supports in the object's frame
-        q_object_from_rest = (Q_UPSIDE_DOWN[0], *(-Q_UPSIDE_DOWN[1:]))
         for xy, half, top in riser_supports(obj, upside_down=True):
-            centre = R_UPSIDE_DOWN.T @ np.array([xy[0], xy[1], top - 0.04])
-            supports.append((centre, (half[0], half[1], 0.04), q_object_from_rest))
+            centre = R_UPSIDE_DOWN.T @ np.array([xy[0] + aside, xy[1], top - 0.04])
+            supports.append(Support(centre, (half[0], half[1], 0.04), q_object_from_rest, stand=plates))
+    if table is not None:
+        top = -0.5 * obj.size[2] - table
+        supports.append(Support(R_UPSIDE_DOWN.T @ np.array([0.0, 0.0, top - 0.02]), (0.4, 0.4, 0.02),
+                                q_object_from_rest))
     return GraspWorld("sdh", obj, supports=supports, rest=R_UPSIDE_DOWN)
+
+
+def _settle(w: GraspWorld, seconds: float = 0.5) -> None:
+    w.model.opt.gravity[:] = (0.0, 0.0, -9.81)
+    mujoco.mj_forward(w.model, w.data)
+    w.step(int(seconds / w.model.opt.timestep))
+
+
+def _stand_contacts(w: GraspWorld) -> list[tuple[str, np.ndarray]]:
+    """(object geom name, world position) of each contact between the object and a support."""
+    m, d = w.model, w.data
+    out = []
+    for c in d.contact[: d.ncon]:
+        names = {m.geom(int(c.geom1)).name, m.geom(int(c.geom2)).name}
+        support = [n for n in names if n.startswith("support_")]
+        obj = [n for n in names if n.startswith("object_")]
+        if support and obj:
+            out.append((obj[0], np.array(c.pos)))
+    return out
+
+
+def test_an_upturned_mug_meets_its_stand_through_its_rest_plates_on_the_rims_footprint():
+    """The plates stand in for the rim's ring of wall boxes (physics.STAND_CONTYPE): far fewer contacts, the
+    mug still as high and as level, and the contacts spread over the rim's footprint as the ring's do."""
+    rest, ring = _upside_down_world(True), _upside_down_world(True, plates=False)
+    for w in (rest, ring):
+        _settle(w)
+    on_plates, on_ring = _stand_contacts(rest), _stand_contacts(ring)
+    assert on_plates and all("_rest_" in name for name, _ in on_plates)
+    assert all("_body_" in name for name, _ in on_ring)
+    assert len(on_plates) <= 16 and len(ring.data.contact[: ring.data.ncon]) >= 3 * len(on_plates)
+    np.testing.assert_allclose(rest.object_pose()[:3, 3], ring.object_pose()[:3, 3], atol=5e-4)
+    assert rest.object_pose()[2, 2] < -0.9995  # level, opening down
+    body = [b for b in rest.obj.boxes if b.part == "body"][0]
+    axis = rest.object_pose()[:3, :3] @ np.asarray(body.center) + rest.object_pose()[:3, 3]
+
+    def reach(points: np.ndarray) -> np.ndarray:
+        """How far the contacts reach from the body's axis in 16 directions (the footprint's support)."""
+        a = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+        return np.max((points[:, :2] - axis[:2]) @ np.stack([np.cos(a), np.sin(a)]), axis=0)
+
+    plates, walls = reach(np.array([p for _, p in on_plates])), reach(np.array([p for _, p in on_ring]))
+    radius = float(min(body.half_sizes[:2]))
+    assert np.all(plates > 0.85 * radius) and np.all(plates > walls - 0.15 * radius), (plates, walls, radius)
+
+
+def test_an_upturned_mugs_walls_still_meet_the_table_and_hands_its_stand():
+    """Its own geoms skip its stand only: off its stand (here: the stand moved aside), it lands on the table
+    top; and a hand inside the stand collides with it."""
+    w = _upside_down_world(True, table=0.05, aside=0.3)
+    _settle(w, 0.6)
+    assert 0.045 < -w.object_pose()[2, 3] < 0.055, -w.object_pose()[2, 3]  # fell 5 cm onto the table, not through
+    assert any("_body_" in name for name, _ in _stand_contacts(w))
+    w = _upside_down_world(True)
+    m, d = w.model, w.data
+    stand = m.geom("support_0").id
+    d.qpos[w._base_qadr: w._base_qadr + 3] = d.geom_xpos[stand]  # the hand's base inside the stand
+    mujoco.mj_forward(m, d)
+    touching = {(int(c.geom1), int(c.geom2)) for c in d.contact[: d.ncon]}
+    assert any(stand in pair and (set(pair) & set(w.hand_geoms.tolist())) for pair in touching)
 
 
 def test_an_upside_down_mug_rests_on_its_rim_on_its_stand():

@@ -13,7 +13,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from taskgrasp_skill.envs.physics import DEFAULT_PHYSICS, WORLD_CONAFFINITY, WORLD_CONTYPE, PhysicsSettings
+from taskgrasp_skill.envs.physics import (
+    DEFAULT_PHYSICS,
+    ON_RIM_CONAFFINITY,
+    ON_RIM_CONTYPE,
+    REST_PLATE_CONAFFINITY,
+    REST_PLATE_CONTYPE,
+    WORLD_CONAFFINITY,
+    WORLD_CONTYPE,
+    PhysicsSettings,
+)
 from taskgrasp_skill.exceptions import InvalidInputError
 
 Vec3 = tuple[float, float, float]
@@ -114,28 +123,59 @@ class ObjectInstance:
         return self.boxes[i].part
 
     def body_element(
-        self, name: str, physics: PhysicsSettings = DEFAULT_PHYSICS, pos=(0, 0, 0), quat=(1, 0, 0, 0), free=True
+        self, name: str, physics: PhysicsSettings = DEFAULT_PHYSICS, pos=(0, 0, 0), quat=(1, 0, 0, 0), free=True,
+        on_rim: bool = False,
     ) -> ET.Element:
-        """An MJCF <body> holding the object's geoms (named `{name}_{part}_{i}`), mass spread by volume."""
+        """An MJCF <body> holding the object's geoms (named `{name}_{part}_{i}`), mass spread by volume.
+
+        `on_rim`: the object stands on its rim on a stand (geoms with STAND_CONTYPE / STAND_CONAFFINITY): its
+        geoms then skip the stand, which meets its `rest_plates` instead (named `{name}_rest_{k}`).
+        """
         body = ET.Element("body", name=name, pos=" ".join(map(str, pos)), quat=" ".join(map(str, quat)))
         if free:
             ET.SubElement(body, "freejoint", name=f"{name}_free")
         solid = [p for p in self.primitives if p.collide]
         vols = np.array([primitive_volume(p) for p in solid])
         masses = self.mass * vols / vols.sum()
+        contype, conaffinity = (ON_RIM_CONTYPE, ON_RIM_CONAFFINITY) if on_rim else (WORLD_CONTYPE, WORLD_CONAFFINITY)
         k = 0
         for i, p in enumerate(self.primitives):
             attrs = {"name": f"{name}_{p.part}_{i}", "type": p.type, "size": " ".join(f"{v:.6g}" for v in p.size),
                      "pos": " ".join(f"{v:.6g}" for v in p.pos), "quat": " ".join(f"{v:.6g}" for v in p.quat),
                      "rgba": " ".join(f"{v:.3g}" for v in p.rgba), "group": "0"}
             if p.collide:
-                attrs |= {"mass": f"{masses[k]:.6g}", "contype": str(WORLD_CONTYPE),
-                          "conaffinity": str(WORLD_CONAFFINITY)} | physics.geom_attrs()
+                attrs |= {"mass": f"{masses[k]:.6g}", "contype": str(contype),
+                          "conaffinity": str(conaffinity)} | physics.geom_attrs()
                 k += 1
             else:
                 attrs |= {"mass": "0", "contype": "0", "conaffinity": "0", "group": "1"}
             ET.SubElement(body, "geom", attrs)
+        if on_rim:  # invisible (alpha 0) but in group 0: robosuite keeps only groups 0 and 1 of an object
+            for k, p in enumerate(self.rest_plates()):
+                ET.SubElement(body, "geom", {
+                    "name": f"{name}_rest_{k}", "type": p.type, "size": " ".join(f"{v:.6g}" for v in p.size),
+                    "pos": " ".join(f"{v:.6g}" for v in p.pos), "quat": " ".join(f"{v:.6g}" for v in p.quat),
+                    "rgba": "0 0 0 0", "group": "0", "mass": "0", "contype": str(REST_PLATE_CONTYPE),
+                    "conaffinity": str(REST_PLATE_CONAFFINITY)} | physics.geom_attrs())
         return body
+
+    def rest_plates(self) -> list[Primitive]:
+        """Two thin squares just inside the rim (the body box's top face), one turned 45 degrees: their corners
+        trace the regular octagon inscribed in the rim's outer circle, which the object stands on when upturned.
+
+        Why: the rim is a ring of wall boxes (no hollow primitive), each meeting a stand in four or more
+        contacts; the plates give the same footprint in a few (see physics.STAND_CONTYPE).
+        """
+        body = [b for b in self.boxes if b.part == "body"]
+        if not body:
+            raise InvalidInputError(f"a {self.object_class} has no body to stand on its rim with")
+        c, h = np.asarray(body[0].center, dtype=float), np.asarray(body[0].half_sizes, dtype=float)
+        half = float(min(h[0], h[1])) / np.sqrt(2.0)
+        thickness = 0.002
+        pos = (float(c[0]), float(c[1]), float(c[2] + h[2] - thickness / 2))
+        turn = (float(np.cos(np.pi / 8)), 0.0, 0.0, float(np.sin(np.pi / 8)))
+        return [Primitive("box", (half, half, thickness / 2), pos, "rest", quat=q, rgba=(0.0, 0.0, 0.0, 0.0),
+                          collide=False) for q in ((1.0, 0.0, 0.0, 0.0), turn)]
 
 
 def primitive_volume(p: Primitive) -> float:

@@ -11,12 +11,13 @@ from taskgrasp_skill.envs.objects.base import ObjectInstance
 from taskgrasp_skill.io import cached_file
 
 
-def robosuite_xml(obj: ObjectInstance) -> str:
-    """robosuite object MJCF: an `object` body with the instance's geoms and the placement sites."""
+def robosuite_xml(obj: ObjectInstance, on_rim: bool = False) -> str:
+    """robosuite object MJCF: an `object` body with the instance's geoms and the placement sites (`on_rim`: see
+    `ObjectInstance.body_element`)."""
     root = ET.Element("mujoco", model=f"{obj.object_class}_{obj.seed}")
     world = ET.SubElement(root, "worldbody")
     outer = ET.SubElement(world, "body")
-    body = obj.body_element("object", free=False)
+    body = obj.body_element("object", free=False, on_rim=on_rim)
     for geom in body.iter("geom"):  # robosuite prefixes names itself; keep ours short and unique
         geom.set("name", geom.get("name").removeprefix("object_"))
     outer.append(body)
@@ -28,11 +29,14 @@ def robosuite_xml(obj: ObjectInstance) -> str:
 
 
 class TaskGraspObject(MujocoXMLObject):
-    """A generated object (bottle, mug, hammer, sedan) for robosuite scenes; keeps its `instance`."""
+    """A generated object (bottle, mug, hammer, sedan) for robosuite scenes; keeps its `instance`. `on_rim`: it
+    stands upturned on a stand made with `physics.STAND_CONTYPE` (`ObjectInstance.body_element`)."""
 
-    def __init__(self, name: str, instance: ObjectInstance):
+    def __init__(self, name: str, instance: ObjectInstance, on_rim: bool = False):
         self.instance = instance
-        path = cached_file("objects", f"{instance.object_class}_{instance.seed}", robosuite_xml(instance))
+        self.on_rim = on_rim
+        key = f"{instance.object_class}_{instance.seed}" + ("_rim" if on_rim else "")
+        path = cached_file("objects", key, robosuite_xml(instance, on_rim))
         super().__init__(path, name=name, joints=[dict(type="free", damping="0.0005")], obj_type="all",
                          duplicate_collision_geoms=False)
 

@@ -1,0 +1,83 @@
+"""Benchmark one episode's wall time with its planning spread over forked workers, against serial planning.
+
+Runs each seeded episode twice in this process, one after the other: with `TaskGraspSkill(plan_workers=1)`
+(the baseline, measured in the same run) and with `plan_workers=N`. Prints the wall time per episode and its
+parts (reset with the demonstration, planning, execution) for both, their ratio, and whether every outcome
+came out the same (it must: the workers run the serial plan's own steps).
+
+    python scripts/bench_plan_workers.py [--robots sdh armar] [--seed 1000] [--episodes 5] [--plan-workers N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+
+def _same(a: dict, b: dict) -> bool:
+    """Outcomes alike: equal, floats to 1e-9 (two skills' network sums may round in another order)."""
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        x, y = a[k], b[k]
+        if isinstance(x, dict) and isinstance(y, dict):
+            if not _same(x, y):
+                return False
+        elif isinstance(x, float) and isinstance(y, float):
+            if not (math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12) or (math.isnan(x) and math.isnan(y))):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+def main() -> None:
+    from taskgrasp_skill.parallel import available_cpus, check_workers
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--robots", nargs="+", default=["sdh", "armar"])
+    ap.add_argument("--seed", type=int, default=1000)
+    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--plan-workers", type=int, default=available_cpus())
+    args = ap.parse_args()
+    workers = check_workers(args.plan_workers)
+
+    import robosuite
+
+    import taskgrasp_skill.envs.imitation  # noqa: F401
+    from taskgrasp_skill.loop import run_episode
+    from taskgrasp_skill.skill import TaskGraspSkill
+    from taskgrasp_skill.train import default_models_dir, load_demos
+
+    folder = default_models_dir()
+    demos = load_demos(folder)
+    for robot in args.robots:
+        skills = {w: TaskGraspSkill(robot, folder, plan_workers=w) for w in (1, workers)}
+        times = {w: [] for w in skills}
+        alike = 0
+        for s in range(args.seed, args.seed + args.episodes):
+            outcomes = {}
+            for w, skill in skills.items():
+                env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=s)
+                skill.seed(s)
+                t = time.perf_counter()
+                o = run_episode(env, skill, s).to_dict()
+                wall = time.perf_counter() - t
+                times[w].append((wall, o["seconds"]["reset"], o["seconds"]["plan"], o["seconds"]["execute"]))
+                o.pop("seconds")
+                outcomes[w] = o
+                env.close()
+            alike += _same(outcomes[1], outcomes[workers])
+        base, fast = np.mean(times[1], axis=0), np.mean(times[workers], axis=0)
+        print(f"{robot}: {args.episodes} episodes (seeds {args.seed}-{args.seed + args.episodes - 1}); "
+              f"serial {base[0]:.2f} s/episode (reset {base[1]:.2f}, plan {base[2]:.2f}, execute {base[3]:.2f}); "
+              f"{workers} plan workers {fast[0]:.2f} s/episode (reset {fast[1]:.2f}, plan {fast[2]:.2f}, execute "
+              f"{fast[3]:.2f}); {base[0] / fast[0]:.2f}x faster, planning {base[2] / fast[2]:.2f}x; "
+              f"outcomes alike in {alike} of {args.episodes}")
+
+
+if __name__ == "__main__":
+    main()
