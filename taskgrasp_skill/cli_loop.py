@@ -11,17 +11,6 @@ from taskgrasp_skill.parallel import available_cpus
 ROBOTS = ("sdh", "armar", "both")
 
 
-def _workers(text: str) -> int:
-    """argparse type: a worker count, an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
-
-
 def _train(args: argparse.Namespace) -> int:
     from taskgrasp_skill.train import ROBOT_EXTRA_FEATURES, train_models
 
@@ -94,6 +83,7 @@ def _imitate(args: argparse.Namespace) -> int:
 
 def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     """Add `train` and `imitate` to the subcommand parser."""
+    from taskgrasp_skill.cli import _positive_int
     from taskgrasp_skill.features import TASKS
 
     p = sub.add_parser("train", help="learn every (hand, task) Bayesian network from a grasp database",
@@ -131,7 +121,7 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-constraints", action="store_true", help="perceive no constraint features (partial)")
     p.add_argument("--upright", action="store_true", help="stand the mug upright (the default table turns it over)")
     p.add_argument("--json", default=None, help="also write every outcome to this JSON file")
-    p.add_argument("--plan-workers", type=_workers, default=available_cpus(), metavar="N",
+    p.add_argument("--plan-workers", type=_positive_int, default=available_cpus(), metavar="N",
                    help="processes the planning's simulated grasps and rehearsals are spread over (default: the "
                         "CPUs available, here %(default)s; the plan is the same for any N)")
     p.add_argument("--verbose", action="store_true", help="print each episode's outcome")
