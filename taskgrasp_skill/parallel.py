@@ -6,7 +6,8 @@ parent's memory as it stands: the robosuite env, MuJoCo's data, the networks, mi
 rebuild or send. `multiprocessing` pools cannot do that (their workers fork once, at the pool's start, or
 spawn afresh), which is why this is written by hand. Results come back pickled, in the items' order, and
 are the serial ones bit for bit where `fn` is deterministic. Without `os.fork` (Windows), or for one
-worker, it runs serially.
+worker, it runs serially. A child runs `fn` alone and leaves by `os._exit`, so threads the parent runs
+(rerun's recorder; JAX, which warns on every fork once imported) are neither needed nor disturbed there.
 """
 
 from __future__ import annotations

@@ -28,7 +28,6 @@ leave it as they found it, so `TaskGraspSkill(plan_workers=N)` runs them in N fo
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Mapping
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
@@ -596,7 +595,8 @@ class TaskGraspSkill:
                                                                     q0, world, sim, samples, weights),
                                  block, self.plan_workers)
                 for i, g in zip(block, tried):
-                    batch[i].__dict__.update(g.__dict__)
+                    if g is not batch[i]:  # tried in a forked worker: its copy comes back
+                        batch[i].__dict__.update(g.__dict__)
                     simulated += g.feasible
                 done += len(block)
                 if simulated >= self.n_simulated or done == self.max_ik_attempts:
@@ -634,8 +634,8 @@ class TaskGraspSkill:
     def _reach_and_simulate(self, candidate: Candidate, g: GraspChoice, attempt: int, base_T_world: np.ndarray,
                             q0: np.ndarray, world: SkillWorld, sim: GraspWorld, samples: np.ndarray,
                             weights: dict[str, float]) -> GraspChoice:
-        """A copy of `g` with its reach checked (`_reach`) and, if reachable, its close simulated (`_simulate`)."""
-        g = copy.deepcopy(g)
+        """`g` with its reach checked (`_reach`) and, if reachable, its close simulated (`_simulate`); in a forked
+        worker that is the worker's copy of `g`, which `select_grasp` copies back."""
         if self._reach(candidate, g, base_T_world, q0, world, attempt):
             self._simulate(sim, samples, candidate.instance, g, weights)
         return g
