@@ -657,7 +657,7 @@ class TaskGraspImitation(ManipulationEnv):
                 world_T_geom[:3, :3] = d.geom_xmat[g].reshape(3, 3)
                 world_T_geom[:3, 3] = d.geom_xpos[g]
                 pos, quat = matrix_to_pose(obj_T_world @ world_T_geom)
-                stand = bool(m.geom_contype[g] == STAND_CONTYPE and m.geom_conaffinity[g] == STAND_CONAFFINITY)
+                stand = name != "table_collision" and self.instances[index].object_class in self.upside_down
                 out.append(Support(tuple(pos), tuple(m.geom_size[g]), tuple(quat), stand))
         return tuple(out)
 

@@ -101,14 +101,11 @@ def fork_map(fn: Callable[[T], R], items: Sequence[T], workers: int) -> list[R]:
         try:
             shares.append(pickle.loads(data))
         except Exception as exc:  # noqa: BLE001 - nothing or garbage came back
-            shares.append([(False, WorkerError(f"a planning worker (pid {pid}) died without a result: {exc!r}"))])
+            shares.append([(False, WorkerError(f"a forked worker (pid {pid}) died without a result: {exc!r}"))])
     results: list[R] = []
     for i in range(len(items)):
-        share = shares[i % workers]
-        j = i // workers
-        if j >= len(share):  # this share stopped at an earlier item's exception, raised already
-            raise WorkerError("a planning worker stopped early")  # pragma: no cover - guarded by the raise below
-        ok, value = share[j]
+        # a share that stopped at an exception ends there, and that item comes before its later ones
+        ok, value = shares[i % workers][i // workers]
         if not ok:
             raise value
         results.append(value)
