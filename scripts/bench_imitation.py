@@ -10,7 +10,7 @@ and robosuite floor).
 
     python scripts/bench_imitation.py [--episodes 100] [--workers 2] [--robots sdh armar] [--json FILE]
         [--seed 1000] [--models DIR] [--upside-down [CLASS ...]] [--on-side CLASS ...] [--face-points F ...]
-        [--check-advance M] [--rehearse K] [--rehearse-pool {stable,closed}] [--decision {bayes,map}]
+        [--check-advance M] [--rehearse K] [--rehearse-more K] [--rehearse-pool {stable,closed}] [--decision {bayes,map}]
         [--object-prior {table,database}] [--seeds S ...] [--plan-workers N]
 
 The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
@@ -85,6 +85,8 @@ def main() -> None:
                     help="metres the simulated check's palm may advance while the fingers close (default: no cap)")
     ap.add_argument("--rehearse", type=int, default=None,
                     help="grasps tried with the robot before the choice (default: the skill's; 0: none)")
+    ap.add_argument("--rehearse-more", type=int, default=None,
+                    help="further grasps tried while none rehearsed is confident (default: the hand's)")
     ap.add_argument("--rehearse-pool", choices=("stable", "closed"), default=None,
                     help="the grasps the rehearsal may try: those the check held (default) or every one it closed")
     ap.add_argument("--decision", choices=("bayes", "map"), default=None,
@@ -112,6 +114,8 @@ def main() -> None:
         skill_options["check_advance"] = check_check_advance(args.check_advance)
     if args.rehearse is not None:
         skill_options["rehearse"] = check_rehearse(args.rehearse)
+    if args.rehearse_more is not None:
+        skill_options["rehearse_more"] = check_rehearse(args.rehearse_more, "--rehearse-more")
     if args.rehearse_pool is not None:
         skill_options["rehearse_pool"] = args.rehearse_pool
     if args.decision is not None:

@@ -101,7 +101,8 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
                         "(default: half; the human hand's are drawn uniformly)")
     p.add_argument("--robot-extra-features", nargs="*", default=None, metavar="HAND[=F,...]",
                    help="robot hands whose networks also see features beyond Fig. 9: HAND for its default ones "
-                        "(sdh: rcoc, zspan; armar: rcoc, zspan, hcoc), HAND=F,... for these (default: both hands "
+                        "(both: rcoc, zspan, hcoc; the SDH's hcoc with states cut where the task label changes), "
+                        "HAND=F,... for these (default: both hands "
                         "with their defaults; none given: neither)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)

@@ -61,6 +61,7 @@ class HandDefaults:
     rehearse: int  # grasps tried with the robot before the choice, each ~0.4 s (4.3 s of physics)
     rehearse_pool: str  # REHEARSE_POOLS: the grasps those may come from
     decision: str  # DECISIONS: act on the goal distribution or on t* alone
+    rehearse_more: int = 0  # further grasps of the pool tried, REHEARSAL_BLOCK at a time, while none is confident
 
 
 # Both hands' checks refuse many grasps their compliant arms hold (the weld shoves the object, "Every reachable
@@ -72,7 +73,18 @@ class HandDefaults:
 # goal distribution is near half each, so it acts on t* alone (the paper's procedure): 78% / 65% / 76% ->
 # 81% / 77% / 79%; under the mixture the same networks gave 74% on seeds 1000-1099. The SDH on t* alone:
 # seeds 2000-2099 72% against 74%, so it keeps the mixture.
-HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "bayes"), "armar": HandDefaults(8, "closed", "map")}
+# The SDH's dish-washing grasps of the upturned mug mostly slide to the rim on the robot, so eight rehearsals
+# often hold none that affords the task; its networks (hcoc cut where the label changes) give every one that
+# does a rehearsed affordance above 0.4. Rehearsing on, four at a time up to eight more, until one reaches
+# REHEARSAL_CONFIDENT: offline over the rehearsed grasps of seeds 1000-1099, 2000-2099 and 3000-3099, dish
+# washing 25 -> 31 of 65, pouring 35 of 46 either way, 10.5 grasps rehearsed on average instead of 8; in the
+# loop, with those networks, SDH 80% -> 84% pooled, dish washing 21 -> 32 of 65 (docs/loop_findings.md, "States
+# cut where the label changes"). The Armar-like hand's was not measured.
+HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "bayes", rehearse_more=8), "armar": HandDefaults(8, "closed", "map")}
+# A rehearsed grasp the robot held whose affordance reaches this is more likely than not to serve the task, by
+# the networks' own posterior: no further grasps are rehearsed (`rehearse_more`).
+REHEARSAL_CONFIDENT = 0.5
+REHEARSAL_BLOCK = 4  # further rehearsals go in blocks this size, whatever plan_workers, so the plan is the serial one
 AFFORDANCE_TIE = 0.05  # simulated grasps this close to the best affordance count as equally good
 HYPOTHESIS_BATCHES = 3  # draws of hypotheses tried, the next only when none simulated so far holds
 MAX_SHOVE = 0.012  # metres the object may move while a simulated close settles on it
@@ -285,10 +297,10 @@ def check_check_advance(check_advance: float | None) -> float | None:
     return None if check_advance is None else float(check_advance)
 
 
-def check_rehearse(rehearse: int) -> int:
-    """The number of grasps to rehearse as an int >= 0; a typed error otherwise."""
+def check_rehearse(rehearse: int, name: str = "rehearse") -> int:
+    """The number of grasps to rehearse as an int >= 0; a typed error naming the parameter `name` otherwise."""
     if isinstance(rehearse, bool) or not isinstance(rehearse, (int, np.integer)) or rehearse < 0:
-        raise InvalidInputError(f"rehearse must be a count of grasps >= 0; got {rehearse!r}")
+        raise InvalidInputError(f"{name} must be a count of grasps >= 0; got {rehearse!r}")
     return int(rehearse)
 
 
@@ -311,6 +323,7 @@ class TaskGraspSkill:
         rehearse_pool: str | None = None,
         object_prior: str = "table",
         plan_workers: int = 1,
+        rehearse_more: int | None = None,
     ):
         check_name("robot hand", robot_hand, ROBOT_HAND_NAMES)
         # plan_workers: processes the simulated check's closes and the rehearsals are spread over (forked
@@ -326,6 +339,10 @@ class TaskGraspSkill:
         self.rehearse = check_rehearse(defaults.rehearse if rehearse is None else rehearse)
         self.rehearse_pool = defaults.rehearse_pool if rehearse_pool is None else rehearse_pool
         check_name("rehearsal pool", self.rehearse_pool, REHEARSE_POOLS)
+        # rehearse_more: further grasps of the pool tried, REHEARSAL_BLOCK at a time, while no rehearsed grasp the
+        # robot held reaches an affordance of REHEARSAL_CONFIDENT (the time goes only to unconvincing episodes)
+        self.rehearse_more = check_rehearse(defaults.rehearse_more if rehearse_more is None else rehearse_more,
+                                            "rehearse_more")
         # face_points: the planner's aim points along each face (planner.plan_grasps); the face centres alone by
         # default, as the database's. A mug lying on its side is grasped low only from points towards its base
         # (with (0, 0.85) the SDH finds an affording dish-washing grasp in 18 of 19 episodes, 8 without)
@@ -784,7 +801,8 @@ class TaskGraspSkill:
                             chosen: GraspChoice, task: "str | Mapping[str, float] | GoalEstimate") -> GraspChoice:
         """The grasp to execute after trying the check's choice and the next `rehearse - 1` grasps of the pool
         (`rehearse_pool`: those the check held, or every one it closed) in the choice rule's order
-        (`selection_order`) with the robot: among those the robot held, the same rule on the rehearsed grasps'
+        (`selection_order`) with the robot, and up to `rehearse_more` after them while none the robot held is
+        confident (REHEARSAL_CONFIDENT): among those the robot held, the same rule on the rehearsed grasps'
         features, skipping grasps whose way to the pregrasp pushes an object (`_transit_clear`); the check's
         choice if the robot held none."""
         weights = self.task_weights(task)
@@ -792,12 +810,20 @@ class TaskGraspSkill:
         pool = [g for g in ranked if g.feasible and g is not chosen and (g.stable or closed and g.features is not None)]
         others = selection_order(pool) if pool else []
         samples = volume_samples(candidate.instance)
+
+        def rehearse(block: list[GraspChoice]) -> None:
+            # each rehearsal starts from the episode's state and undoes itself: they run in parallel
+            for g, r in zip(block, fork_map(lambda g: self._rehearse(world, candidate, g, weights, samples), block,
+                                            self.plan_workers)):
+                g.rehearsed = r
+
         tried = [chosen] + others[: self.rehearse - 1]
-        # each rehearsal starts from the episode's state and undoes itself: they run in parallel
-        rehearsals = fork_map(lambda g: self._rehearse(world, candidate, g, weights, samples), tried,
-                              self.plan_workers)
-        for g, r in zip(tried, rehearsals):
-            g.rehearsed = r
+        more = others[self.rehearse - 1: self.rehearse - 1 + self.rehearse_more]
+        rehearse(tried)
+        while more and not any(g.rehearsed.held and g.rehearsed.affordance >= REHEARSAL_CONFIDENT for g in tried):
+            block, more = more[:REHEARSAL_BLOCK], more[REHEARSAL_BLOCK:]
+            rehearse(block)
+            tried += block
         held = [g for g in tried if g.rehearsed.held]
         held = selection_order(held, rehearsed=True) if held else []
         for g in held:  # in the rule's order, the first whose way to the pregrasp pushes nothing

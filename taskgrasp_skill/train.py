@@ -35,7 +35,7 @@ from taskgrasp_skill.database import balanced_dataset, feature_variables, load_t
 from taskgrasp_skill.database.schema import row_to_record, task_column
 from taskgrasp_skill.database.storage import hand_dir, read_metadata
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
-from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, TASKS
+from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, EXTRA_FEATURES, TASKS
 from taskgrasp_skill.hands import HAND_NAMES, ROBOT_HAND_NAMES
 from taskgrasp_skill.io import atomic_write_text
 from taskgrasp_skill.selection import select_features
@@ -66,14 +66,41 @@ ROBOT_SAME_CLASS_NEGATIVES = 0.5
 # mug's height (its pouring network rose from 0.27 to 0.69 by a quarter of the height below the rule's boundary),
 # while a 1-D discretisation of the height parts at -0.19 against the rule's -1/6. Task success 84 / 79 / 84% ->
 # 87 / 82 / 91% on seeds 1000 / 2000 / 3000-3099 (pouring 19 -> 35 of 46 episodes, dish washing 58 -> 54 of 65;
-# docs/loop_findings.md, "The contact centre's height"). The human hand's networks and the `select` networks of
-# the paper's experiments stay on Fig. 9.
-ROBOT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan"), "armar": ("rcoc", "zspan", "hcoc")}
+# docs/loop_findings.md, "The contact centre's height"); the SDH's since, with label-aware states (below). The
+# human hand's networks and the `select` networks of the paper's experiments stay on Fig. 9.
+ROBOT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan", "hcoc"), "armar": ("rcoc", "zspan", "hcoc")}
+# Which of those get states cut where the task label changes (`discretize.label_bins`) instead of the paper's
+# label-blind bins. The tutor splits pouring from dish washing at one sixth of the object's height below its
+# middle; label-blind states of hcoc put that split inside a state (the Armar-like hand's dish-washing
+# network: -0.36 to -0.09), so the posterior is flat across it. Among the SDH's grasps of the upturned mug
+# that the robot held, hcoc alone separates those affording dish washing (AUC 1.0); with label-aware states
+# its networks cut at -0.168 and -0.166, and with its further rehearsals (`skill.HAND_DEFAULTS`) task success
+# went 86 / 73 / 80% -> 88 / 80 / 84% on seeds 1000 / 2000 / 3000-3099 (docs/loop_findings.md, "States cut where
+# the label changes"). The Armar-like hand's shipped networks keep the label-blind states they were measured with.
+ROBOT_LABEL_STATES: dict[str, tuple[str, ...]] = {"sdh": ("hcoc",), "armar": ()}
 
 
 def extra_arcs(extra: Sequence[str], target: str = "T") -> list[tuple[str, str]]:
     """The mandatory arcs of a network with the extra features `extra`: target -> f and obcl -> f for each."""
     return [(p, f) for f in extra for p in (target, "obcl")]
+
+
+def label_states_by_hand(robot_label_states: Mapping[str, Sequence[str]],
+                         extras: Mapping[str, Sequence[str]]) -> dict[str, tuple[str, ...]]:
+    """{robot hand: its extra features with label-aware states}, checked: a mapping of robot hands to 1-D extra
+    feature names; names not among that hand's extras (`extras`) are dropped."""
+    if not isinstance(robot_label_states, Mapping):
+        raise InvalidInputError(f"robot_label_states must map robot hands to feature names; got {robot_label_states!r}")
+    one_d = {f.name for f in EXTRA_FEATURES if f.dim == 1}
+    out = {}
+    for h, names in robot_label_states.items():
+        check_name("robot hand", h, ROBOT_HAND_NAMES)
+        if isinstance(names, str) or not all(isinstance(n, str) for n in names):
+            raise InvalidInputError(f"robot_label_states[{h!r}] must be a sequence of feature names; got {names!r}")
+        for n in names:
+            check_name("extra feature with label-aware states (1-D)", n, sorted(one_d))
+        out[h] = tuple(n for n in names if n in extras.get(h, ()))
+    return out
 
 
 def extra_features_by_hand(robot_extra_features: Mapping[str, Sequence[str]] | Sequence[str]) -> dict:
@@ -154,10 +181,10 @@ def select_task_features(features: dict[str, np.ndarray], hand: str, seed: int =
 
 
 def train_task_network(features: dict[str, np.ndarray], hand: str, selected: Sequence[str] | None = None,
-                       seed: int = 0, extra: Sequence[str] = ()) -> TaskNetwork:
+                       seed: int = 0, extra: Sequence[str] = (), label_states: Sequence[str] = ()) -> TaskNetwork:
     """A TaskNetwork over the selected features (all of Fig. 9 if None; and the EXTRA_FEATURES named in `extra`,
-    children of T and the class) and the binary task T."""
-    variables = feature_variables(hand, target="T", extra=extra)
+    children of T and the class, those in `label_states` with states cut where T changes) and the binary task T."""
+    variables = feature_variables(hand, target="T", extra=extra, label_states=label_states)
     keep = set(selected) if selected is not None else {v.name for v in variables}
     chosen = [v for v in variables if v.name in keep or v.name == "T"]
     table = {v.name: features[v.name] for v in chosen}
@@ -246,23 +273,28 @@ def _exact_tutor(db_dir: str | Path, hand: str, tasks: Sequence[str]):
 def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] = HAND_NAMES,
                  tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True,
                  robot_same_class_negatives: float = ROBOT_SAME_CLASS_NEGATIVES,
-                 robot_extra_features: Mapping[str, Sequence[str]] | Sequence[str] = ROBOT_EXTRA_FEATURES) -> dict:
+                 robot_extra_features: Mapping[str, Sequence[str]] | Sequence[str] = ROBOT_EXTRA_FEATURES,
+                 robot_label_states: Mapping[str, Sequence[str]] = ROBOT_LABEL_STATES) -> dict:
     """Train every (hand, task) network from the database and write them with a manifest; returns it.
 
     `robot_same_class_negatives`: the share of each robot-hand task's negatives drawn from the classes that
     afford the task (`balanced_dataset(same_class_negatives=)`); the human hand's are drawn uniformly.
     `robot_extra_features`: {robot hand: the `features.EXTRA_FEATURES` its full networks also see}; a sequence of
     robot hands gives each its entry of ROBOT_EXTRA_FEATURES; a hand left out stays on Fig. 9.
+    `robot_label_states`: {robot hand: which of its extra features get label-aware states}; names that are not
+    among the hand's extra features are dropped, so a hand trained without hcoc needs no entry changed.
     Training into a folder that holds other hands' models keeps them and their manifest entries.
     """
     robot_extra_features = extra_features_by_hand(robot_extra_features)
+    robot_label_states = label_states_by_hand(robot_label_states, robot_extra_features)
     for h in hands:
         check_name("hand", h, HAND_NAMES)
     robot_same_class_negatives = check_share(robot_same_class_negatives, "robot_same_class_negatives")
     out_dir = Path(out_dir)
     settings = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(),
                 "robot_same_class_negatives": robot_same_class_negatives,
-                "robot_extra_features": {h: list(f) for h, f in sorted(robot_extra_features.items())}}
+                "robot_extra_features": {h: list(f) for h, f in sorted(robot_extra_features.items())},
+                "robot_label_states": {h: list(f) for h, f in sorted(robot_label_states.items())}}
     manifest: dict = {**settings, "hands": _kept_hands(out_dir, hands)}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
     for hand in hands:
@@ -281,7 +313,8 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
             feats = table_features(bal, hand, task, extra=bool(extra))
             selected = select_task_features(feats, hand, seed=seed)
             models.networks[task] = train_task_network(feats, hand, selected, seed=seed)
-            full.networks[task] = train_task_network(feats, hand, None, seed=seed, extra=extra)
+            full.networks[task] = train_task_network(feats, hand, None, seed=seed, extra=extra,
+                                                     label_states=robot_label_states.get(hand, ()))
             entry["tasks"][task] = {"n": int(len(bal)), "selected": selected,
                                     "arcs": [list(a) for a in models.networks[task].arcs],
                                     "full_arcs": [list(a) for a in full.networks[task].arcs]}
@@ -293,6 +326,7 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
             atomic_write_text(out_dir / DEMOS, json.dumps(demos))
             entry["n_demos"] = len(demos)
         entry["extra_features"] = list(robot_extra_features.get(hand, ()))
+        entry["label_states"] = list(robot_label_states.get(hand, ()))
         manifest["hands"][hand] = entry | {"settings": settings}
     bar.close()
     atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1))

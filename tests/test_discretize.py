@@ -287,8 +287,13 @@ def save_and_load(model: SoftDiscretizer, directory) -> SoftDiscretizer:
     return SoftDiscretizer.from_state(meta)
 
 
-@pytest.mark.parametrize("kind", ["som", "bins"])
+@pytest.mark.parametrize("kind", ["som", "bins", "label_bins"])
 def test_state_round_trip(kind, som_fit, bins_fit, tmp_path):
+    if kind == "label_bins":
+        from taskgrasp_skill.discretize.label_bins import LabelBinsDiscretizer
+
+        x, y = noisy_threshold()
+        bins_fit = LabelBinsDiscretizer().fit(x, y), x
     model, X = som_fit if kind == "som" else bins_fit
     rows = X[:20] if kind == "som" else X[:20, None]
     again = save_and_load(model, tmp_path)
@@ -297,3 +302,121 @@ def test_state_round_trip(kind, som_fit, bins_fit, tmp_path):
     P = model.transform(rows)
     np.testing.assert_array_equal(again.inverse_transform(P), model.inverse_transform(P))
     assert again.get_params() == model.get_params()
+
+
+# ------------------------------------------------------------------------ label-aware 1-D states
+def noisy_threshold(n: int = 1500, seed: int = 0, threshold: float = -1.0 / 6.0, flip: float = 0.1):
+    """x uniform on [-0.5, 0.5], y = [x < threshold] with a share `flip` of the labels flipped."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-0.5, 0.5, n)
+    y = (x < threshold).astype(int)
+    flipped = rng.random(n) < flip
+    y[flipped] = 1 - y[flipped]
+    return x, y
+
+
+def best_single_cut(x: np.ndarray, y: np.ndarray) -> float:
+    """The midpoint between sorted values that minimises the weighted label entropy, by enumeration."""
+    order = np.argsort(x)
+    xs, ys = x[order], y[order]
+
+    def entropy(v):
+        p = v.mean()
+        return 0.0 if p in (0.0, 1.0) else -(p * np.log(p) + (1 - p) * np.log(1 - p))
+
+    scores = [(i * entropy(ys[:i]) + (len(ys) - i) * entropy(ys[i:]), 0.5 * (xs[i - 1] + xs[i]))
+              for i in range(1, len(ys)) if xs[i] > xs[i - 1]]
+    return min(scores)[1]
+
+
+def test_label_bins_cut_where_the_label_changes():
+    from taskgrasp_skill.discretize.label_bins import LabelBinsDiscretizer
+
+    x, y = noisy_threshold()
+    model = LabelBinsDiscretizer(k_range=(2, 2)).fit(x, y)
+    assert model.n_states_ == 2
+    assert model.edges_[1] == pytest.approx(best_single_cut(x, y), abs=1e-9)
+    assert abs(model.edges_[1] + 1.0 / 6.0) < 0.02
+    # BIC keeps the one cut the labels support: the noise gives no reason for more states
+    assert LabelBinsDiscretizer().fit(x, y).n_states_ == 2
+    # a label-blind discretiser's states follow the uniform density, not the rule
+    blind = BinsDiscretizer(k_range=(2, 10), random_state=0).fit(x)
+    assert blind.n_states_ == 1 or np.abs(blind.means_[:, 0] + 1.0 / 6.0).min() < 0.2
+
+
+def test_label_bins_densities_integrate_to_one_and_cross_at_the_cut():
+    from scipy.integrate import quad
+
+    from taskgrasp_skill.discretize.label_bins import LabelBinsDiscretizer
+
+    x, y = noisy_threshold(seed=1)
+    model = LabelBinsDiscretizer(k_range=(2, 2)).fit(x, y)
+    for k in range(model.n_states_):
+        mass, _ = quad(lambda v: np.exp(model.log_density([[v]])[0, k]), -1.0, 1.0, points=list(model.edges_),
+                       limit=200)
+        assert mass == pytest.approx(1.0, abs=1e-6)
+    # the blurred uniform density: (Phi((x-a)/s) - Phi((x-b)/s)) / (b - a), here far into the tails too
+    a, b, s = model.edges_[0], model.edges_[1], model.scale_
+    for v in (a - 0.05, a, 0.5 * (a + b), b + 0.01, b + 0.3):
+        # scipy's upper tail (sf) beyond the interval: 1 - cdf there would cancel to zero
+        mass = norm.sf((v - b) / s) - norm.sf((v - a) / s) if v > b else norm.cdf((v - a) / s) - norm.cdf((v - b) / s)
+        expected = mass / (b - a)
+        got = np.exp(model.log_density([[v]])[0, 0])
+        assert got == pytest.approx(expected, rel=1e-6, abs=1e-300)
+    assert np.isfinite(model.log_density([[50.0], [-50.0]])).all()
+    # at the cut each state's density is half its inside value, so the lower state's likelihood over the
+    # upper's is the inverse ratio of their widths
+    cut = model.edges_[1]
+    ratio = np.exp(np.diff(model.log_density([[cut]])[0]))[0]
+    widths = np.diff(model.edges_)
+    assert ratio == pytest.approx(widths[0] / widths[1], rel=1e-6)
+    _check_memberships(model.transform(x[:, None]), len(x), 2)
+    # memberships switch within a few blur widths of the cut
+    near = model.transform([[cut - 4 * s], [cut + 4 * s]])
+    assert near[0, 0] > 0.99 and near[1, 1] > 0.99
+
+
+def test_label_bins_in_a_network_are_fitted_against_the_target(tmp_path):
+    from taskgrasp_skill.bn import TaskNetwork, Variable
+    from taskgrasp_skill.discretize.label_bins import LabelBinsDiscretizer
+
+    x, y = noisy_threshold(seed=2)
+    variables = [Variable.continuous("h", 1, discretizer=LabelBinsDiscretizer()), Variable.discrete("T", (0, 1))]
+    net = TaskNetwork(variables, "T", random_state=0).fit({"h": x, "T": y})
+    edges = net.discretizers_["h"].edges_
+    assert np.abs(edges - (-1.0 / 6.0)).min() < 0.02
+    # in the middle of a state the posterior is the label rate among the training rows of that state
+    queries = np.array([0.5 * (a + b) for a, b in zip(edges[:-1], edges[1:])])
+    p = net.predict_proba({"h": queries})[:, 1]
+    states = net.discretizers_["h"].predict(x[:, None])
+    rates = [y[states == k].mean() for k in range(len(queries))]
+    np.testing.assert_allclose(p, rates, atol=0.01)
+    net.save(tmp_path / "net")
+    again = TaskNetwork.load(tmp_path / "net")
+    np.testing.assert_array_equal(again.predict_proba({"h": np.array([-0.2, -0.13])}),
+                                  net.predict_proba({"h": np.array([-0.2, -0.13])}))
+
+
+def test_label_bins_bad_input():
+    from taskgrasp_skill.discretize.label_bins import LabelBinsDiscretizer
+
+    x, y = noisy_threshold(n=200)
+    with pytest.raises(InvalidInputError, match="labels"):
+        LabelBinsDiscretizer().fit(x)
+    with pytest.raises(DimensionError, match="y must have shape"):
+        LabelBinsDiscretizer().fit(x, y[:-1])
+    with pytest.raises(DimensionError, match="one feature"):
+        LabelBinsDiscretizer().fit(np.c_[x, x], y)
+    with pytest.raises(NonFiniteError):
+        LabelBinsDiscretizer().fit(np.r_[x[:-1], np.nan], y)
+    for bad in (0.0, 0.5, True, "a"):
+        with pytest.raises(InvalidInputError, match="edge_width"):
+            LabelBinsDiscretizer(edge_width=bad).fit(x, y)
+    with pytest.raises(InvalidInputError, match="k_range"):
+        LabelBinsDiscretizer(k_range=(0, 3)).fit(x, y)
+    with pytest.raises(NotFittedError):
+        LabelBinsDiscretizer().transform(x)
+    model = LabelBinsDiscretizer().fit(np.full(30, 2.0), y[:30])  # a constant feature: one finite state
+    assert model.n_states_ == 1
+    _check_memberships(model.transform([[2.0], [9.0]]), 2, 1)
+    assert np.isfinite(model.log_density([[2.0]])).all()

@@ -94,6 +94,8 @@ def test_bad_input_is_refused(tmp_path):
     for bad in (-1, 2.0, "4", True):
         with pytest.raises(InvalidInputError, match="rehearse"):
             TaskGraspSkill("sdh", MODELS, rehearse=bad)
+        with pytest.raises(InvalidInputError, match="rehearse_more"):
+            TaskGraspSkill("sdh", MODELS, rehearse_more=bad)
     with pytest.raises(UnknownNameError, match="rehearsal pool"):
         TaskGraspSkill("sdh", MODELS, rehearse_pool="all")
     for bad in ((), (1.0,), (-0.2,), (float("nan"),), ("low",), 0.5):
@@ -581,7 +583,8 @@ def test_pooling_bench_runs_refuses_an_episode_twice(tmp_path):
 
 def test_the_checks_palm_advance_can_be_capped():
     """`check_advance` caps how far the simulated check's palm moves while the fingers close: measured on the
-    palm's final pose in the object's frame (the mug stands on its stand, so it does not give way)."""
+    palm's final pose in the object's frame, on a grasp whose closes shove the mug neither way (a shove moves
+    the object's frame too)."""
     import copy
 
     from taskgrasp_skill.envs.grasp_world import GraspWorld
@@ -595,17 +598,24 @@ def test_the_checks_palm_advance_can_be_capped():
     skill.observe(env.demo_observation)
     plan = skill.plan_episode(env, skill.infer_goal())
     cand = plan.object.candidate
-    g = next(g for g in plan.grasps if g.simulated is not None and g.advance > 0.02)
-    travelled = {}
-    for cap in (None, 0.0):
-        skill.check_advance = cap
-        h = copy.copy(g)
-        world = GraspWorld(skill.hand, cand.instance, supports=cand.supports, rest=cand.rest)
-        skill._simulate(world, volume_samples(cand.instance), cand.instance, h, {plan.goal.task: 1.0})
-        # along the approach (+z of the palm), from where the close started to where it ended
-        travelled[cap] = float(invert(g.object_T_palm)[2, 3] - invert(h.simulated.object_T_palm)[2, 3])
+    measured = []
+    for g in [g for g in plan.grasps if g.simulated is not None and g.advance > 0.02]:
+        travelled, shoved = {}, False
+        for cap in (None, 0.0):
+            skill.check_advance = cap
+            h = copy.copy(g)
+            world = GraspWorld(skill.hand, cand.instance, supports=cand.supports, rest=cand.rest)
+            skill._simulate(world, volume_samples(cand.instance), cand.instance, h, {plan.goal.task: 1.0})
+            # along the approach (+z of the palm), from where the close started to where it ended
+            travelled[cap] = float(invert(g.object_T_palm)[2, 3] - invert(h.simulated.object_T_palm)[2, 3])
+            shoved |= h.reason.startswith("shoves")
+        if not shoved:
+            measured.append(travelled)
     env.close()
-    assert travelled[0.0] < 0.006 < 0.012 < travelled[None], travelled
+    assert measured
+    assert all(t[0.0] < 0.006 for t in measured), measured  # capped at zero: the palm stays within 6 mm
+    # uncapped, it advances by the gap to the object (up to 3 cm), so in some close by more than a centimetre
+    assert max(t[None] for t in measured) > 0.012, measured
 
 
 def _physics_state(env) -> np.ndarray:
@@ -675,22 +685,24 @@ def test_the_substeps_shortcut_is_robosuites_step_bit_for_bit(hand):
         e.close()
 
 
-@pytest.mark.parametrize("pool", ["stable", "closed"])
-def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch, pool):
+@pytest.mark.parametrize("pool, more", [("stable", 0), ("closed", 0), ("closed", 5)])
+def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch, pool, more):
     """The check's choice and the next rehearse - 1 grasps of the pool (stable in the check, or every one it
-    closed) by affordance are tried; among those the robot held, the highest rehearsed affordance wins (ties
-    by robustness, then log p); none held: the check's choice. Checked against a brute-force pick over fake
-    rehearsals."""
+    closed) by affordance are tried, then up to `rehearse_more` further ones, REHEARSAL_BLOCK at a time, while
+    none the robot held reaches REHEARSAL_CONFIDENT; among those the robot held, the highest rehearsed
+    affordance wins (ties by robustness, then log p); none held: the check's choice. Checked against a
+    brute-force pick over fake rehearsals."""
     from taskgrasp_skill import skill as skill_module
     from taskgrasp_skill.skill import GraspChoice, Rehearsal
 
     rng = np.random.default_rng(4)
-    sk = TaskGraspSkill("sdh", MODELS, rehearse=3, rehearse_pool=pool)
+    sk = TaskGraspSkill("sdh", MODELS, rehearse=3, rehearse_pool=pool, rehearse_more=more)
     tried = []
 
     def fake_rehearse(self, world, candidate, g, weights, samples):
         held = bool(rng.random() < 0.6)
-        g.rehearsed = Rehearsal(held, 0.1 if held else 0.0, float(rng.choice([0.9, 0.93, 0.5])) if held else -1.0,
+        g.rehearsed = Rehearsal(held, 0.1 if held else 0.0,
+                                float(rng.choice([0.9, 0.93, 0.5, 0.49, 0.3])) if held else -1.0,
                                 float(rng.normal(30.0, 5.0)) if held else -np.inf)
         tried.append(g)
         return g.rehearsed
@@ -705,12 +717,13 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
     monkeypatch.setattr(TaskGraspSkill, "_transit_clear", fake_transit)
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand="sdh", seed=5)
     cand = env.candidates()[0]
+    extended = 0  # trials in which no early rehearsal was confident, so more were tried
     for trial in range(20):
         ranked = [GraspChoice(None, np.eye(4), 0.0, 0.0, feasible=bool(rng.random() < 0.8),
                               stable=bool(rng.random() < 0.7), affordance=float(rng.choice([0.9, 0.92, 0.6, 0.3])),
                               quality=float(rng.choice([0.5, 1.0])), full_log_score=float(rng.normal(30, 5)),
                               features={"obcl": "mug"} if rng.random() < 0.7 else None)  # None: closed on nothing
-                  for _ in range(8)]
+                  for _ in range(14)]
         chosen = ranked[int(rng.integers(6))]
         blocked = {id(g) for g in ranked if rng.random() < 0.3}
         tried.clear()
@@ -725,7 +738,11 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
                              (-g.quality, -g.full_log_score) if g.affordance >= top - skill_module.AFFORDANCE_TIE
                              else (-g.affordance, 0.0))
             stable.sort(key=key)
-        assert tried == [chosen] + stable[:2]
+        expected, rest = [chosen] + stable[:2], stable[2:2 + more]
+        while rest and not any(g.rehearsed.held and g.rehearsed.affordance >= 0.5 for g in expected):
+            expected, rest = expected + rest[:4], rest[4:]
+        assert tried == expected
+        extended += len(tried) > 3
         held = [g for g in tried if g.rehearsed.held]
         if not held:
             assert best is chosen
@@ -739,6 +756,7 @@ def test_the_rehearsed_choice_follows_the_rule_on_what_the_robot_did(monkeypatch
         order = sorted(held, key=key)
         clear = [g for g in order if id(g) not in blocked]
         assert best is (clear[0] if clear else order[0])
+    assert (extended > 0) == (more > 0)
     env.close()
 
 

@@ -12,6 +12,7 @@ import pytest
 from taskgrasp_skill.bn import TaskNetwork, Variable
 from taskgrasp_skill.database import generate
 from taskgrasp_skill.discretize.bins import BinsDiscretizer
+from taskgrasp_skill.discretize.label_bins import LabelBinsDiscretizer
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, UnknownNameError
 from taskgrasp_skill.train import HandModels, held_out, load_demos, train_models
 
@@ -85,22 +86,30 @@ def test_log_joint_equals_enumeration_of_the_joint():
 def test_robot_full_networks_see_the_extra_features_as_children_of_t_and_the_class(small_db, tmp_path):
     manifest = train_models(small_db, tmp_path / "m", hands=["sdh"], seed=0, progress=False,
                             robot_extra_features=("sdh",))  # a hand name: its default extras
-    assert manifest["robot_extra_features"] == {"sdh": ["rcoc", "zspan"]}
-    assert manifest["hands"]["sdh"]["extra_features"] == ["rcoc", "zspan"]
+    assert manifest["robot_extra_features"] == {"sdh": ["rcoc", "zspan", "hcoc"]}
+    assert manifest["hands"]["sdh"]["extra_features"] == ["rcoc", "zspan", "hcoc"]
+    assert manifest["hands"]["sdh"]["label_states"] == ["hcoc"]
     full = HandModels.load(tmp_path / "m" / "sdh" / "full", "sdh")
     select = HandModels.load(tmp_path / "m" / "sdh" / "select", "sdh")
     for task, net in full.networks.items():
-        for f in ("rcoc", "zspan"):
+        for f in ("rcoc", "zspan", "hcoc"):
             assert ("T", f) in net.arcs and ("obcl", f) in net.arcs, (task, f)
-        assert "hcoc" not in net.variables_
-        assert not {"rcoc", "zspan"} & set(select.networks[task].variables_)  # the paper's networks: Fig. 9
+        assert isinstance(net.discretizers_["hcoc"], LabelBinsDiscretizer)  # cut where T changes
+        assert not {"rcoc", "zspan", "hcoc"} & set(select.networks[task].variables_)  # the paper's: Fig. 9
     height = train_models(small_db, tmp_path / "h", hands=["sdh"], seed=0, progress=False,
-                          robot_extra_features={"sdh": ["hcoc"]})  # a mapping: these extras alone
+                          robot_extra_features={"sdh": ["hcoc"]},  # a mapping: these extras alone
+                          robot_label_states={})  # and the paper's label-blind states for all of them
     assert height["hands"]["sdh"]["extra_features"] == ["hcoc"]
+    assert height["hands"]["sdh"]["label_states"] == []
     for task, net in HandModels.load(tmp_path / "h" / "sdh" / "full", "sdh").networks.items():
         assert ("T", "hcoc") in net.arcs and ("obcl", "hcoc") in net.arcs, task
         assert not {"rcoc", "zspan"} & set(net.variables_)
         assert isinstance(net.discretizers_["hcoc"], BinsDiscretizer)  # 1-D states of its own
+    for bad in ({"sdh": ["rcoc"]}, {"human": ["hcoc"]}, {"sdh": ["height"]}):  # 3-D, not a robot, unknown
+        with pytest.raises(UnknownNameError):
+            train_models(small_db, tmp_path / "x", hands=["sdh"], robot_label_states=bad, progress=False)
+    with pytest.raises(InvalidInputError, match="robot_label_states"):
+        train_models(small_db, tmp_path / "x", hands=["sdh"], robot_label_states={"sdh": "hcoc"}, progress=False)
     plain = train_models(small_db, tmp_path / "p", hands=["sdh"], seed=0, progress=False,
                          robot_extra_features=("armar",))  # another hand's choice leaves the SDH's on Fig. 9
     assert plain["hands"]["sdh"]["extra_features"] == []

@@ -31,7 +31,7 @@ import numpy as np
 import pyagrum as gum
 from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, clone
-from sklearn.utils import check_random_state
+from sklearn.utils import check_random_state, get_tags
 
 from taskgrasp_skill.bn.infer import BatchPosterior, Inference, likelihood_from_log_density
 from taskgrasp_skill.bn.learn import learn_bn
@@ -314,7 +314,10 @@ class TaskNetwork(BaseEstimator):
             if missing.any():
                 raise InvalidInputError(f"training column {name!r} has missing values")
             disc = self._make_discretizer(var, int(seeds[j]))
-            disc.fit(x)
+            if get_tags(disc).target_tags.required:  # a label-aware discretiser: cut where the target changes
+                disc.fit(x, self._target_codes(spec, columns))
+            else:
+                disc.fit(x)
             # Training states are hard: argmax p(k | y), the X_d of Algorithm VI.1.
             codes[:, j] = np.argmax(disc.transform(x), axis=1)
             discretizers[name] = disc
@@ -337,6 +340,13 @@ class TaskNetwork(BaseEstimator):
         self.classes_ = target.states if target.kind == "discrete" else tuple(range(self.cardinalities_[self.target]))
         self._reset_caches()
         return self
+
+    def _target_codes(self, spec: Mapping[str, Variable], columns: Mapping[str, object]) -> np.ndarray:
+        """The target's training states, for discretisers fitted against it (the target must be discrete)."""
+        target = spec[self.target]
+        if target.kind != "discrete":
+            raise InvalidInputError(f"a label-aware discretiser needs a discrete target; {self.target!r} is continuous")
+        return self._discrete_codes(target, columns[self.target])[0]
 
     def _make_discretizer(self, var: Variable, seed: int) -> SoftDiscretizer:
         """A fresh discretiser for `var`, seeded from the network's random_state when it has none."""

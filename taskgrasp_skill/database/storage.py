@@ -459,18 +459,29 @@ def load_features(db_dir: str | os.PathLike, hand: str, task: str | None = None,
                           target)
 
 
-def feature_variables(hand: str, target: str | None = "T", extra: Sequence[str] = ()) -> list:
+def feature_variables(hand: str, target: str | None = "T", extra: Sequence[str] = (),
+                      label_states: Sequence[str] = ()) -> list:
     """The `bn.Variable`s of `hand`'s Fig. 9 features (then the EXTRA_FEATURES named in `extra`, in that order;
-    + a binary target (0, 1) named `target`)."""
+    + a binary target (0, 1) named `target`). The extra features named in `label_states` get states cut where
+    the target changes (`LabelBinsDiscretizer`, 1-D features only); the others the default discretisers."""
     from taskgrasp_skill.bn import Variable
+    from taskgrasp_skill.discretize.label_bins import LabelBinsDiscretizer
 
-    if isinstance(extra, str):
-        raise InvalidInputError(f"extra must be a sequence of feature names; got the string {extra!r}")
+    for what, names in (("extra", extra), ("label_states", label_states)):
+        if isinstance(names, str):
+            raise InvalidInputError(f"{what} must be a sequence of feature names; got the string {names!r}")
     for name in extra:
         check_name("extra feature", name, [f.name for f in EXTRA_FEATURES])
+    for name in label_states:
+        check_name("extra feature with label-aware states", name,
+                   [f.name for f in EXTRA_FEATURES if f.name in extra and f.dim == 1])
     out = []
     for f in features_for(get_hand(hand).dof) + tuple(f for name in extra for f in EXTRA_FEATURES if f.name == name):
-        out.append(Variable.discrete(f.name, OBJECT_CLASSES) if f.discrete else Variable.continuous(f.name, f.dim))
+        if f.discrete:
+            out.append(Variable.discrete(f.name, OBJECT_CLASSES))
+        else:
+            out.append(Variable.continuous(f.name, f.dim,
+                                           discretizer=LabelBinsDiscretizer if f.name in label_states else None))
     if target is not None:
         out.append(Variable.discrete(target, (0, 1)))
     return out
