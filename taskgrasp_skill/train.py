@@ -85,22 +85,31 @@ def extra_arcs(extra: Sequence[str], target: str = "T") -> list[tuple[str, str]]
     return [(p, f) for f in extra for p in (target, "obcl")]
 
 
+def _names_by_hand(by_hand: Mapping[str, Sequence[str]], what: str, kind: str,
+                   allowed: Sequence[str]) -> dict[str, tuple[str, ...]]:
+    """{robot hand: names}, checked: robot hand names mapped to sequences of names from `allowed` (`kind` in
+    the error), each sequence without repeats; `what` names the argument in errors."""
+    out = {}
+    for h, names in by_hand.items():
+        check_name("robot hand", h, ROBOT_HAND_NAMES)
+        if isinstance(names, str) or not all(isinstance(n, str) for n in names):
+            raise InvalidInputError(f"{what}[{h!r}] must be a sequence of feature names; got {names!r}")
+        for n in names:
+            check_name(kind, n, allowed)
+        out[h] = tuple(dict.fromkeys(names))
+    return out
+
+
 def label_states_by_hand(robot_label_states: Mapping[str, Sequence[str]],
                          extras: Mapping[str, Sequence[str]]) -> dict[str, tuple[str, ...]]:
     """{robot hand: its extra features with label-aware states}, checked: a mapping of robot hands to 1-D extra
     feature names; names not among that hand's extras (`extras`) are dropped."""
     if not isinstance(robot_label_states, Mapping):
         raise InvalidInputError(f"robot_label_states must map robot hands to feature names; got {robot_label_states!r}")
-    one_d = {f.name for f in EXTRA_FEATURES if f.dim == 1}
-    out = {}
-    for h, names in robot_label_states.items():
-        check_name("robot hand", h, ROBOT_HAND_NAMES)
-        if isinstance(names, str) or not all(isinstance(n, str) for n in names):
-            raise InvalidInputError(f"robot_label_states[{h!r}] must be a sequence of feature names; got {names!r}")
-        for n in names:
-            check_name("extra feature with label-aware states (1-D)", n, sorted(one_d))
-        out[h] = tuple(n for n in names if n in extras.get(h, ()))
-    return out
+    one_d = sorted(f.name for f in EXTRA_FEATURES if f.dim == 1)
+    named = _names_by_hand(robot_label_states, "robot_label_states", "extra feature with label-aware states (1-D)",
+                           one_d)
+    return {h: tuple(n for n in names if n in extras.get(h, ())) for h, names in named.items()}
 
 
 def extra_features_by_hand(robot_extra_features: Mapping[str, Sequence[str]] | Sequence[str]) -> dict:
@@ -114,15 +123,7 @@ def extra_features_by_hand(robot_extra_features: Mapping[str, Sequence[str]] | S
         for h in robot_extra_features:
             check_name("robot hand", h, ROBOT_HAND_NAMES)
         robot_extra_features = {h: ROBOT_EXTRA_FEATURES[h] for h in robot_extra_features}
-    out = {}
-    for h, names in robot_extra_features.items():
-        check_name("robot hand", h, ROBOT_HAND_NAMES)
-        if isinstance(names, str) or not all(isinstance(n, str) for n in names):
-            raise InvalidInputError(f"robot_extra_features[{h!r}] must be a sequence of feature names; got {names!r}")
-        for n in names:
-            check_name("extra feature", n, EXTRA_FEATURE_NAMES)
-        out[h] = tuple(dict.fromkeys(names))
-    return out
+    return _names_by_hand(robot_extra_features, "robot_extra_features", "extra feature", EXTRA_FEATURE_NAMES)
 
 
 # The libraries whose numerics decide a trained model, recorded in the manifest: contact simulation amplifies
