@@ -7,10 +7,10 @@ The paper's Section VI-F as a plug-in for any agent:
     a*  = argmax_a p(a | o*, t*, BN^R)         select_grasp()    planner hypotheses, reachable, collision-free
     act(obs)                                   the arm and finger actions that execute a* (Pinocchio IK)
 
-With `decision="bayes"` (the SDH's default) `plan_episode` serves the whole goal distribution w = p(t | e)
-instead of t* alone: o* = argmax_o sum_t w_t p(T_t = 1 | o) (expected affordance), and hypotheses are
-ranked and chosen by the w-weighted sums (`task_weights`); `decision="map"` (the Armar-like hand's default,
-`HAND_DEFAULTS`) is the paper's procedure above. Every select_* method takes a task name or such a distribution.
+With `decision="bayes"` `plan_episode` serves the whole goal distribution w = p(t | e) instead of t* alone:
+o* = argmax_o sum_t w_t p(T_t = 1 | o) (expected affordance), and hypotheses are ranked and chosen by the
+w-weighted sums (`task_weights`); `decision="map"` (both hands' default, `HAND_DEFAULTS`) is the paper's
+procedure above. Every select_* method takes a task name or such a distribution.
 p(o | t) is taken with a uniform prior over the objects on the table (`object_prior="table"`), so it is
 p(T = 1 | o) normalised over the candidates; `"database"` keeps the network's own prior over objects.
 
@@ -71,16 +71,18 @@ class HandDefaults:
 # 1000-1099 (2000-2099: 66% -> 74%, 3000-3099: 68% -> 80%). The Armar-like hand's extra-feature networks
 # rank the upturned mug's pouring and dish-washing grasps by opposite height rules, and a mug demonstration's
 # goal distribution is near half each, so it acts on t* alone (the paper's procedure): 78% / 65% / 76% ->
-# 81% / 77% / 79%; under the mixture the same networks gave 74% on seeds 1000-1099. The SDH on t* alone:
-# seeds 2000-2099 72% against 74%, so it keeps the mixture.
+# 81% / 77% / 79%; under the mixture the same networks gave 74% on seeds 1000-1099. So does the SDH since its
+# hcoc is cut where the label changes: 88% / 80% / 84% -> 90% / 82% / 85% (85.7% pooled; pouring 34 -> 38 of
+# 46: under the mixture a mug demonstration's share of dish washing favoured grasps held low). With its earlier
+# networks t* alone had given 72% against 74% on seeds 2000-2099.
 # The SDH's dish-washing grasps of the upturned mug mostly slide to the rim on the robot, so eight rehearsals
 # often hold none that affords the task; its networks (hcoc cut where the label changes) give every one that
 # does a rehearsed affordance above 0.4. Rehearsing on, four at a time up to eight more, until one reaches
 # REHEARSAL_CONFIDENT: offline over the rehearsed grasps of seeds 1000-1099, 2000-2099 and 3000-3099, dish
 # washing 25 -> 31 of 65, pouring 35 of 46 either way, 10.5 grasps rehearsed on average instead of 8; in the
-# loop, with those networks, SDH 80% -> 84% pooled, dish washing 21 -> 32 of 65 (docs/loop_findings.md, "States
-# cut where the label changes"). The Armar-like hand's was not measured.
-HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "bayes", rehearse_more=8), "armar": HandDefaults(8, "closed", "map")}
+# loop, with those networks and the goal mixture, SDH 80% -> 84% pooled, dish washing 21 -> 32 of 65
+# (docs/loop_findings.md, "States cut where the label changes"). The Armar-like hand's was not measured.
+HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "map", rehearse_more=8), "armar": HandDefaults(8, "closed", "map")}
 # A rehearsed grasp the robot held whose affordance reaches this is more likely than not to serve the task, by
 # the networks' own posterior: no further grasps are rehearsed (`rehearse_more`).
 REHEARSAL_CONFIDENT = 0.5

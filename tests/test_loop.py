@@ -333,8 +333,9 @@ def test_the_object_prior_is_the_table_or_the_database():
 
 @pytest.mark.parametrize("robot", ["sdh", "armar"])
 def test_each_hand_plans_for_its_default_decision(robot):
-    """The Armar-like hand acts on t* alone by default, the SDH on the goal distribution (`HAND_DEFAULTS`):
-    the planned object's p(o) is the one `select_object` gives for that target, and not the other's."""
+    """Both hands act on t* alone by default (`HAND_DEFAULTS`), and on the goal distribution with
+    decision="bayes": the planned object's p(o) is the one `select_object` gives for that target, and not the
+    other's."""
     from taskgrasp_skill.skill import GoalEstimate
 
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=load_demos(MODELS), seed=5)
@@ -346,10 +347,12 @@ def test_each_hand_plans_for_its_default_decision(robot):
     by_target = {"map": skill.select_object(cands, "playing").probabilities,
                  "bayes": skill.select_object(cands, goal).probabilities}
     assert np.abs(by_target["map"] - by_target["bayes"]).max() > 1e-3  # the two targets tell apart
-    plan = skill.plan_episode(env, goal)
-    expected = {"sdh": "bayes", "armar": "map"}[robot]
-    assert skill.decision == expected
-    np.testing.assert_allclose(plan.object.probabilities, by_target[expected], rtol=1e-12)
+    assert skill.decision == "map"
+    for decision in ("map", "bayes"):
+        planner = TaskGraspSkill(robot, MODELS, seed=0, rehearse=0, n_hypotheses=40, n_simulated=4,
+                                 decision=None if decision == "map" else decision)
+        plan = planner.plan_episode(env, goal)
+        np.testing.assert_allclose(plan.object.probabilities, by_target[decision], rtol=1e-12)
     env.close()
 
 
