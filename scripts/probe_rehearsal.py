@@ -13,7 +13,7 @@ choice among them. Like the other probes this is the judge's view; the skill nev
 
     python scripts/probe_rehearsal.py --robot sdh [--seed 1000] [--episodes 100] [--tasks pouring ...]
         [--max-grasps 40] [--workers 2] [--json FILE]
-    python scripts/probe_rehearsal.py --from-json FILE [--models DIR]   # the offline comparison of an earlier run
+    python scripts/probe_rehearsal.py --from-json FILE [--models DIR] [--rehearse-more N]   # offline, an earlier run
 
 With `--models` (a folder `taskgrasp train` wrote) the rehearsed grasps are scored again, from their recorded
 features and the episode's goal weights, by that folder's robot-hand networks before the rules are replayed:
@@ -121,17 +121,20 @@ def rescore(episodes: list[dict], robot: str, models_dir: str) -> list[dict]:
     return out
 
 
-def _choose(rows: list[dict], rule: str, robot: str = "sdh") -> dict | None:
+def _choose(rows: list[dict], rule: str, robot: str = "sdh", rehearse_more: int | None = None) -> dict | None:
     """The grasp a choice rule takes among one episode's rehearsed grasps (None: none held).
 
     "skill" and "all" replay the skill's own `selection_order` on the rehearsed values (rows wrapped as its
     grasps), so the replay follows the shipped rule and its constants. "skill" tries what the skill would:
     the check's choice and the next grasps of the hand's default pool (`HAND_DEFAULTS`) in the check's
-    order, on the check's values as recorded (`--models` rescores only the rehearsals).
+    order, on the check's values as recorded (`--models` rescores only the rehearsals), then up to
+    `rehearse_more` (None: the hand's default) further ones, REHEARSAL_BLOCK at a time, while none the robot
+    held reaches REHEARSAL_CONFIDENT, as `TaskGraspSkill.choose_by_rehearsal` does. Only the transit check
+    (`_transit_clear`) is not replayed.
     """
     from types import SimpleNamespace
 
-    from taskgrasp_skill.skill import HAND_DEFAULTS, selection_order
+    from taskgrasp_skill.skill import HAND_DEFAULTS, REHEARSAL_BLOCK, REHEARSAL_CONFIDENT, selection_order
 
     def order(pool, rehearsed):
         grasps = [SimpleNamespace(row=r, quality=r["quality"], affordance=r["check_affordance"],
@@ -144,10 +147,14 @@ def _choose(rows: list[dict], rule: str, robot: str = "sdh") -> dict | None:
         return order(pool, rehearsed=True)[0]
 
     if rule == "skill":  # the shipped rule: the check's choice and its runners-up in the hand's pool
-        n, pool_kind = HAND_DEFAULTS[robot].rehearse, HAND_DEFAULTS[robot].rehearse_pool
+        defaults = HAND_DEFAULTS[robot]
+        n, more = defaults.rehearse, defaults.rehearse_more if rehearse_more is None else rehearse_more
         chosen = [r for r in rows if r["chosen_by_check"]]
-        pool = [r for r in rows if not r["chosen_by_check"] and (r["check_held"] or pool_kind == "closed")]
-        tried = (chosen + order(pool, rehearsed=False) if pool else chosen)[:n]
+        pool = [r for r in rows if not r["chosen_by_check"] and (r["check_held"] or defaults.rehearse_pool == "closed")]
+        seq = chosen + order(pool, rehearsed=False) if pool else chosen
+        tried, more = seq[:n], seq[n:n + more]
+        while more and not any(r["held"] and r["affordance"] >= REHEARSAL_CONFIDENT for r in tried):
+            tried, more = tried + more[:REHEARSAL_BLOCK], more[REHEARSAL_BLOCK:]
         held = [r for r in tried if r["held"]]
         return first(held) if held else (tried[0] if tried else None)
     held = [r for r in rows if r["held"]]
@@ -158,7 +165,7 @@ def _choose(rows: list[dict], rule: str, robot: str = "sdh") -> dict | None:
     raise ValueError(rule)
 
 
-def report(episodes: list[dict], robot: str = "sdh") -> None:
+def report(episodes: list[dict], robot: str = "sdh", rehearse_more: int | None = None) -> None:
     """Per true task: episodes, ceiling (any rehearsed grasp affords), and each rule's successes."""
     rules = ("skill", "all", "affordance")
     tasks = sorted({e["task"] for e in episodes})
@@ -168,7 +175,7 @@ def report(episodes: list[dict], robot: str = "sdh") -> None:
         ceiling = sum(any(r.get("affords") for r in e["grasps"]) for e in es)
         wins = []
         for rule in rules:
-            picks = [_choose(e["grasps"], rule, robot) for e in es]
+            picks = [_choose(e["grasps"], rule, robot, rehearse_more) for e in es]
             wins.append(sum(bool(p and p.get("affords")) for p in picks))
         print(f"{task or 'all':<13} {len(es):>8} {ceiling:>8} " + " ".join(f"{w:>10}" for w in wins))
 
@@ -184,6 +191,8 @@ def main() -> None:
     ap.add_argument("--json", default=None)
     ap.add_argument("--from-json", default=None, help="report an earlier run's file instead of probing")
     ap.add_argument("--models", default=None, help="with --from-json: score the grasps with these models first")
+    ap.add_argument("--rehearse-more", type=int, default=None,
+                    help="with --from-json: the skill rule's further rehearsals (default: the hand's)")
     args = ap.parse_args()
     if args.from_json:
         try:
@@ -192,10 +201,10 @@ def main() -> None:
             episodes, robot = run["episodes"], run["robot"]
         except (OSError, ValueError, KeyError) as exc:
             raise SystemExit(f"cannot read probe file {args.from_json}: {exc}") from exc
-        report(rescore(episodes, robot, args.models) if args.models else episodes, robot)
+        report(rescore(episodes, robot, args.models) if args.models else episodes, robot, args.rehearse_more)
         return
-    if args.models:
-        ap.error("--models only rescores a recorded run (--from-json)")
+    if args.models or args.rehearse_more is not None:
+        ap.error("--models and --rehearse-more only replay a recorded run (--from-json)")
     from tqdm import tqdm
 
     from taskgrasp_skill.io import atomic_write_text

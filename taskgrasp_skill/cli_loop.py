@@ -12,7 +12,7 @@ ROBOTS = ("sdh", "armar", "both")
 
 
 def _train(args: argparse.Namespace) -> int:
-    from taskgrasp_skill.train import ROBOT_EXTRA_FEATURES, train_models
+    from taskgrasp_skill.train import ROBOT_EXTRA_FEATURES, ROBOT_LABEL_STATES, train_models
 
     hands = ("human", "armar", "sdh") if "all" in args.hand else tuple(args.hand)
     share = args.robot_same_class_negatives
@@ -23,6 +23,12 @@ def _train(args: argparse.Namespace) -> int:
             hand, sep, names = item.partition("=")
             given[hand] = tuple(n for n in names.split(",") if n) if sep else ROBOT_EXTRA_FEATURES.get(hand, ())
         share["robot_extra_features"] = given  # train_models checks the names
+    if args.robot_label_states is not None:  # HAND=F,... (HAND alone: none of its extras)
+        given = {}
+        for item in args.robot_label_states:
+            hand, _, names = item.partition("=")
+            given[hand] = tuple(n for n in names.split(",") if n)
+        share["robot_label_states"] = {**ROBOT_LABEL_STATES, **given}  # hands not named keep their defaults
     manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, **share)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
@@ -104,6 +110,10 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
                         "(both: rcoc, zspan, hcoc; the SDH's hcoc with states cut where the task label changes), "
                         "HAND=F,... for these (default: both hands "
                         "with their defaults; none given: neither)")
+    p.add_argument("--robot-label-states", nargs="+", default=None, metavar="HAND[=F,...]",
+                   help="which 1-D extra features of a robot hand get states cut where the task label changes "
+                        "instead of label-blind bins: HAND=F,... (HAND alone: none); hands not named keep "
+                        "their defaults (the SDH: hcoc; the Armar-like hand: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

@@ -131,17 +131,24 @@ def test_the_command_line_names_each_hands_extra_features(small_db, tmp_path, ca
 
     out = tmp_path / "m"
     assert main(["train", "--db", str(small_db), "--out", str(out), "--hand", "sdh", "--quiet",
-                 "--robot-extra-features", "sdh=hcoc,zspan", "armar"]) == 0
+                 "--robot-extra-features", "sdh=hcoc,zspan", "armar", "--robot-label-states", "sdh"]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["hands"]["sdh"]["extra_features"] == ["hcoc", "zspan"]
     assert manifest["robot_extra_features"]["armar"] == ["rcoc", "zspan", "hcoc"]  # a bare name: its defaults
+    assert manifest["hands"]["sdh"]["label_states"] == []  # a bare name: none label-aware
     for net in HandModels.load(out / "sdh" / "full", "sdh").networks.values():
         assert {"hcoc", "zspan"} <= set(net.variables_) and "rcoc" not in net.variables_
+        assert isinstance(net.discretizers_["hcoc"], BinsDiscretizer)
+    assert main(["train", "--db", str(small_db), "--out", str(tmp_path / "a"), "--hand", "sdh", "--quiet",
+                 "--robot-extra-features", "sdh=hcoc", "armar", "--robot-label-states", "armar=hcoc"]) == 0
+    manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
+    assert manifest["robot_label_states"] == {"armar": ["hcoc"], "sdh": ["hcoc"]}  # the SDH keeps its default
     capsys.readouterr()
-    assert main(["train", "--db", str(small_db), "--out", str(tmp_path / "x"), "--hand", "sdh",
-                 "--robot-extra-features", "sdh=height"]) == 2
-    assert "unknown extra feature 'height'" in capsys.readouterr().err
-    assert not (tmp_path / "x").exists()  # refused before anything is written
+    for bad, says in ((["--robot-extra-features", "sdh=height"], "unknown extra feature 'height'"),
+                      (["--robot-label-states", "sdh=rcoc"], "'rcoc'")):  # 3-D: no label-aware states
+        assert main(["train", "--db", str(small_db), "--out", str(tmp_path / "x"), "--hand", "sdh", *bad]) == 2
+        assert says in capsys.readouterr().err
+        assert not (tmp_path / "x").exists()  # refused before anything is written
 
 
 def test_training_some_hands_keeps_the_other_hands_entries(small_db, tmp_path):
