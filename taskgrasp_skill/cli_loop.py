@@ -11,6 +11,15 @@ from taskgrasp_skill.parallel import available_cpus
 ROBOTS = ("sdh", "armar", "both")
 
 
+def _parse_by_hand(items: list[str], bare: dict[str, tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    """{hand: names} from HAND=F,... items; a bare HAND gets `bare`'s entry (none if it has no entry)."""
+    given = {}
+    for item in items:
+        hand, sep, names = item.partition("=")
+        given[hand] = tuple(n for n in names.split(",") if n) if sep else bare.get(hand, ())
+    return given  # train_models checks the names
+
+
 def _train(args: argparse.Namespace) -> int:
     from taskgrasp_skill.train import ROBOT_EXTRA_FEATURES, ROBOT_LABEL_STATES, train_models
 
@@ -18,17 +27,9 @@ def _train(args: argparse.Namespace) -> int:
     share = args.robot_same_class_negatives
     share = {} if share is None else {"robot_same_class_negatives": share}
     if args.robot_extra_features is not None:  # HAND (its default extras) or HAND=F,...
-        given = {}
-        for item in args.robot_extra_features:
-            hand, sep, names = item.partition("=")
-            given[hand] = tuple(n for n in names.split(",") if n) if sep else ROBOT_EXTRA_FEATURES.get(hand, ())
-        share["robot_extra_features"] = given  # train_models checks the names
-    if args.robot_label_states is not None:  # HAND=F,... (HAND alone: none of its extras)
-        given = {}
-        for item in args.robot_label_states:
-            hand, _, names = item.partition("=")
-            given[hand] = tuple(n for n in names.split(",") if n)
-        share["robot_label_states"] = {**ROBOT_LABEL_STATES, **given}  # hands not named keep their defaults
+        share["robot_extra_features"] = _parse_by_hand(args.robot_extra_features, ROBOT_EXTRA_FEATURES)
+    if args.robot_label_states is not None:  # HAND=F,... (HAND alone: none); hands not named keep their defaults
+        share["robot_label_states"] = {**ROBOT_LABEL_STATES, **_parse_by_hand(args.robot_label_states, {})}
     manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, **share)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
@@ -107,13 +108,13 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
                         "(default: half; the human hand's are drawn uniformly)")
     p.add_argument("--robot-extra-features", nargs="*", default=None, metavar="HAND[=F,...]",
                    help="robot hands whose networks also see features beyond Fig. 9: HAND for its default ones "
-                        "(both: rcoc, zspan, hcoc; the SDH's hcoc with states cut where the task label changes), "
+                        "(both: rcoc, zspan, hcoc, hcoc with states cut where the task label changes), "
                         "HAND=F,... for these (default: both hands "
                         "with their defaults; none given: neither)")
     p.add_argument("--robot-label-states", nargs="+", default=None, metavar="HAND[=F,...]",
                    help="which 1-D extra features of a robot hand get states cut where the task label changes "
                         "instead of label-blind bins: HAND=F,... (HAND alone: none); hands not named keep "
-                        "their defaults (the SDH: hcoc; the Armar-like hand: none)")
+                        "their defaults (both: hcoc)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

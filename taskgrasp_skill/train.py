@@ -76,8 +76,10 @@ ROBOT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan", "hc
 # that the robot held, hcoc alone separates those affording dish washing (AUC 1.0); with label-aware states
 # its networks cut at -0.168 and -0.166, and with its further rehearsals (`skill.HAND_DEFAULTS`) task success
 # went 86 / 73 / 80% -> 88 / 80 / 84% on seeds 1000 / 2000 / 3000-3099 (docs/loop_findings.md, "States cut where
-# the label changes"). The Armar-like hand's shipped networks keep the label-blind states they were measured with.
-ROBOT_LABEL_STATES: dict[str, tuple[str, ...]] = {"sdh": ("hcoc",), "armar": ()}
+# the label changes"). The Armar-like hand's so too: its networks cut at -0.169 (pouring) and -0.158 (dish
+# washing), and task success went 85 / 82 / 92% -> 88 / 82 / 93% (dish washing 55 -> 60 of 65 episodes;
+# docs/loop_findings.md, "The Armar-like hand's height in label-aware states").
+ROBOT_LABEL_STATES: dict[str, tuple[str, ...]] = {"sdh": ("hcoc",), "armar": ("hcoc",)}
 
 
 def extra_arcs(extra: Sequence[str], target: str = "T") -> list[tuple[str, str]]:
