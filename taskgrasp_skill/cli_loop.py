@@ -30,6 +30,8 @@ def _train(args: argparse.Namespace) -> int:
         share["robot_extra_features"] = _parse_by_hand(args.robot_extra_features, ROBOT_EXTRA_FEATURES)
     if args.robot_label_states is not None:  # HAND=F,... (HAND alone: none); hands not named keep their defaults
         share["robot_label_states"] = {**ROBOT_LABEL_STATES, **_parse_by_hand(args.robot_label_states, {})}
+    if args.robot_all_grasps is not None:
+        share["robot_all_grasps"] = tuple(args.robot_all_grasps)
     manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, **share)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
@@ -108,13 +110,17 @@ def add_loop_commands(sub: argparse._SubParsersAction) -> None:
                         "(default: half; the human hand's are drawn uniformly)")
     p.add_argument("--robot-extra-features", nargs="*", default=None, metavar="HAND[=F,...]",
                    help="robot hands whose networks also see features beyond Fig. 9: HAND for its default ones "
-                        "(both: rcoc, zspan, hcoc, hcoc with states cut where the task label changes), "
+                        "(SDH: rcoc, zspan, hcoc; Armar: also wreach, oaxis), "
                         "HAND=F,... for these (default: both hands "
                         "with their defaults; none given: neither)")
     p.add_argument("--robot-label-states", nargs="+", default=None, metavar="HAND[=F,...]",
                    help="which 1-D extra features of a robot hand get states cut where the task label changes "
                         "instead of label-blind bins: HAND=F,... (HAND alone: none); hands not named keep "
-                        "their defaults (both: hcoc)")
+                        "their defaults (SDH: hcoc; Armar: hcoc, wreach, oaxis)")
+    p.add_argument("--robot-all-grasps", nargs="*", default=None, metavar="HAND",
+                   help="robot hands whose full networks (the skill's grasp choice) learn from all their stable "
+                        "labelled grasps instead of the balanced per-task sets (default: armar; none given: "
+                        "neither)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

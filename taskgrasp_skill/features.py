@@ -25,6 +25,10 @@ hands' networks (EXTRA_FEATURES, `extra_features`):
 - `zspan` C  2   the lowest and highest hand point (contacts and fingertips) along the object's z axis, over
                  its half-height (+1: level with the top, e.g. a mug's rim).
 - `hcoc`  C  1   the centre of contacts' height over the object's height (rcoc's z, given 1-D states of its own).
+- `wreach` C 1   the farthest contact across the object's width: the largest |y| of a contact over the
+                 half-width (+1: a contact on the box's side face, e.g. a toy car's wheel).
+- `oaxis` C  1   the opposition axis (thumb tip to index tip) in the object's horizontal plane: |cos| of its
+                 angle with the object's x axis (1: the fingers close along x, e.g. a car's driving direction).
 """
 
 from __future__ import annotations
@@ -86,6 +90,14 @@ EXTRA_FEATURES = (
     # rcoc's z alone: a 1-D discretisation parts the heights where the tutor's pouring / dish-washing split is,
     # which rcoc's 3-D SOM states, shared by the four classes, do not (`train.ROBOT_EXTRA_FEATURES`)
     Feature("hcoc", "C", 1, "height of the centre of contacts over the object's height"),
+    # A toy car's wheels stand out of its body at the sides: on the Armar-like hand's car grasps the robot held
+    # (seeds 4000-4099), no grasp without a wheel contact reaches past 0.78 of the half-width and most with one
+    # reach 0.9-1.0, while coc, gbvl and the heights barely tell them apart (the playing rule wants the wheels free)
+    Feature("wreach", "C", 1, "the farthest contact across the object's width, over its half-width"),
+    # The way the fingers close about the object's vertical axis. Of the same car grasps held from above with no
+    # wheel touched, 95 of 213 close across the car, and the networks score them as those closing along it
+    # (0.99-1.00 from `dir`'s 4-D states, fitted to every class); a five-fingered hand's playing rule wants along
+    Feature("oaxis", "C", 1, "the opposition axis (thumb tip to index tip) in the horizontal plane, |cos| with x"),
 )
 
 
@@ -98,8 +110,12 @@ def extra_features(size: np.ndarray, contact_points: np.ndarray, fingertips: np.
         raise DimensionError("a grasp's extra features need at least one contact or fingertip")
     coc = pts.mean(axis=0) if len(pts) else np.zeros(3)
     half_height = 0.5 * size[2]
+    reach = np.abs(pts[:, 1]).max(initial=0.0) / (0.5 * size[1])  # no contact: nothing reaches across
+    tips = np.asarray(fingertips, dtype=float).reshape(-1, 3)
+    axis = tips[1, :2] - tips[0, :2] if len(tips) >= 2 else np.zeros(2)  # thumb first (the hands' tip order)
+    oaxis = abs(axis[0]) / max(float(np.linalg.norm(axis)), 1e-9)  # a vertical axis counts as across: 0
     return {"rcoc": coc / size, "zspan": np.array([hand[:, 2].min(), hand[:, 2].max()]) / half_height,
-            "hcoc": coc[2:] / size[2]}
+            "hcoc": coc[2:] / size[2], "wreach": np.array([reach]), "oaxis": np.array([oaxis])}
 
 
 FEATURE_NAMES = tuple(f.name for f in features_for(1))

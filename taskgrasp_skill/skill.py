@@ -82,8 +82,8 @@ class HandDefaults:
 # washing 25 -> 31 of 65, pouring 35 of 46 either way, 10.5 grasps rehearsed on average instead of 8; in the
 # loop, with those networks and the goal mixture, SDH 80% -> 84% pooled, dish washing 21 -> 32 of 65
 # (docs/loop_findings.md, "States cut where the label changes"). The Armar-like hand's mug episodes always hold a
-# confident grasp among the first eight; with rehearse_more=8 its car handovers gained on seeds 4000-4099 (78% ->
-# 80%) and 2000-2099 stayed alike, so it stays at 0 until 1000-1099 and 3000-3099 are run ("The Armar-like
+# confident grasp among the first eight; with rehearse_more=8 (its networks then on balanced sets) seeds 4000-4099
+# went 78% -> 80%, 2000-2099 stayed alike and 1000-1099 went 88% -> 87%, so it stays at 0 ("The Armar-like
 # hand's height in label-aware states").
 HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "map", rehearse_more=8), "armar": HandDefaults(8, "closed", "map")}
 # A rehearsed grasp the robot held whose affordance reaches this is more likely than not to serve the task, by

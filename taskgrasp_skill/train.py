@@ -67,8 +67,13 @@ ROBOT_SAME_CLASS_NEGATIVES = 0.5
 # while a 1-D discretisation of the height parts at -0.19 against the rule's -1/6. Task success 84 / 79 / 84% ->
 # 87 / 82 / 91% on seeds 1000 / 2000 / 3000-3099 (pouring 19 -> 35 of 46 episodes, dish washing 58 -> 54 of 65;
 # docs/loop_findings.md, "The contact centre's height"); the SDH's since, with label-aware states (below). The
-# human hand's networks and the `select` networks of the paper's experiments stay on Fig. 9.
-ROBOT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan", "hcoc"), "armar": ("rcoc", "zspan", "hcoc")}
+# Armar-like hand's also see how far across the object its contacts reach (`wreach`: a toy car's wheels stand out
+# at its sides) and which way its thumb and index close about the vertical (`oaxis`), what the playing rule asks
+# of a five-fingered hand, learnt from every grasp (ROBOT_ALL_GRASPS, below; docs/loop_findings.md, "Every grasp
+# of the database for the robot's networks"). The human hand's networks and the `select` networks of the
+# paper's experiments stay on Fig. 9.
+ROBOT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan", "hcoc"),
+                                                    "armar": ("rcoc", "zspan", "hcoc", "wreach", "oaxis")}
 # Which of those get states cut where the task label changes (`discretize.label_bins`) instead of the paper's
 # label-blind bins. The tutor splits pouring from dish washing at one sixth of the object's height below its
 # middle; label-blind states of hcoc put that split inside a state (the Armar-like hand's dish-washing
@@ -79,7 +84,19 @@ ROBOT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan", "hc
 # the label changes"). The Armar-like hand's so too: its networks cut at -0.169 (pouring) and -0.158 (dish
 # washing), and task success went 85 / 82 / 92% -> 88 / 82 / 93% (dish washing 55 -> 60 of 65 episodes;
 # docs/loop_findings.md, "The Armar-like hand's height in label-aware states").
-ROBOT_LABEL_STATES: dict[str, tuple[str, ...]] = {"sdh": ("hcoc",), "armar": ("hcoc",)}
+ROBOT_LABEL_STATES: dict[str, tuple[str, ...]] = {"sdh": ("hcoc",), "armar": ("hcoc", "wreach", "oaxis")}
+# Which robot hands' full networks learn from every stable labelled grasp of the hand instead of the per-task
+# balanced set (Table I: all positives and as many negatives). A rare task's balanced set keeps few of its own
+# class's negatives (playing: 159 of the Armar-like hand's 2,028 negative car grasps), while the tutor's label
+# noise flips a fixed share of the clear negatives (5.7% at a wheel contact's margin): 126 of the 1,899 car grasps
+# that touch a wheel are labelled playing, two fifths of its 318 positives, and in the balanced set they were 126
+# of 259, so the networks could not learn that a wheel contact spoils playing (among all grasps: 6.6%).
+# The robot's networks rank the grasps of one object, for which the task's base rate among the database's
+# grasps is no harm; the `select` networks of the paper's experiments stay on the balanced sets.
+# Offline (the Armar-like hand's rehearsed grasps, seeds 1000-1099, 2000-2099 and 4000-4099; with wreach and
+# oaxis): an affording grasp chosen in 84 -> 94 of 113 episodes (docs/loop_findings.md, "Every grasp of the
+# database for the robot's networks").
+ROBOT_ALL_GRASPS: tuple[str, ...] = ("armar",)
 
 
 def extra_arcs(extra: Sequence[str], target: str = "T") -> list[tuple[str, str]]:
@@ -100,6 +117,15 @@ def _names_by_hand(by_hand: Mapping[str, Sequence[str]], what: str, kind: str,
             check_name(kind, n, allowed)
         out[h] = tuple(dict.fromkeys(names))
     return out
+
+
+def _robot_hands(hands: Sequence[str], what: str) -> tuple[str, ...]:
+    """`hands` as a tuple of robot hand names, checked (`what` names the argument in errors)."""
+    if isinstance(hands, str) or not all(isinstance(h, str) for h in hands):
+        raise InvalidInputError(f"{what} must be a sequence of robot hand names; got {hands!r}")
+    for h in hands:
+        check_name("robot hand", h, ROBOT_HAND_NAMES)
+    return tuple(dict.fromkeys(hands))
 
 
 def label_states_by_hand(robot_label_states: Mapping[str, Sequence[str]],
@@ -277,7 +303,8 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
                  tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True,
                  robot_same_class_negatives: float = ROBOT_SAME_CLASS_NEGATIVES,
                  robot_extra_features: Mapping[str, Sequence[str]] | Sequence[str] = ROBOT_EXTRA_FEATURES,
-                 robot_label_states: Mapping[str, Sequence[str]] = ROBOT_LABEL_STATES) -> dict:
+                 robot_label_states: Mapping[str, Sequence[str]] = ROBOT_LABEL_STATES,
+                 robot_all_grasps: Sequence[str] = ROBOT_ALL_GRASPS) -> dict:
     """Train every (hand, task) network from the database and write them with a manifest; returns it.
 
     `robot_same_class_negatives`: the share of each robot-hand task's negatives drawn from the classes that
@@ -286,6 +313,8 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
     robot hands gives each its entry of ROBOT_EXTRA_FEATURES; a hand left out stays on Fig. 9.
     `robot_label_states`: {robot hand: which of its extra features get label-aware states}; names that are not
     among the hand's extra features are dropped, so a hand trained without hcoc needs no entry changed.
+    `robot_all_grasps`: the robot hands whose full networks learn from all their stable labelled grasps
+    (ROBOT_ALL_GRASPS); the others' and every `select` network learn from the balanced per-task sets.
     Training into a folder that holds other hands' models keeps them and their manifest entries.
     """
     robot_extra_features = extra_features_by_hand(robot_extra_features)
@@ -293,11 +322,13 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
     for h in hands:
         check_name("hand", h, HAND_NAMES)
     robot_same_class_negatives = check_share(robot_same_class_negatives, "robot_same_class_negatives")
+    robot_all_grasps = _robot_hands(robot_all_grasps, "robot_all_grasps")
     out_dir = Path(out_dir)
     settings = {"seed": seed, "holdout_fraction": HOLDOUT_FRACTION, "libraries": library_versions(),
                 "robot_same_class_negatives": robot_same_class_negatives,
                 "robot_extra_features": {h: list(f) for h, f in sorted(robot_extra_features.items())},
-                "robot_label_states": {h: list(f) for h, f in sorted(robot_label_states.items())}}
+                "robot_label_states": {h: list(f) for h, f in sorted(robot_label_states.items())},
+                "robot_all_grasps": list(robot_all_grasps)}
     manifest: dict = {**settings, "hands": _kept_hands(out_dir, hands)}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
     for hand in hands:
@@ -316,9 +347,13 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
             feats = table_features(bal, hand, task, extra=bool(extra))
             selected = select_task_features(feats, hand, seed=seed)
             models.networks[task] = train_task_network(feats, hand, selected, seed=seed)
-            full.networks[task] = train_task_network(feats, hand, None, seed=seed, extra=extra,
+            full_table, full_feats = bal, feats
+            if hand in robot_all_grasps:  # every grasp, not the balanced set (ROBOT_ALL_GRASPS)
+                full_table = train_table
+                full_feats = table_features(train_table, hand, task, extra=bool(extra))
+            full.networks[task] = train_task_network(full_feats, hand, None, seed=seed, extra=extra,
                                                      label_states=robot_label_states.get(hand, ()))
-            entry["tasks"][task] = {"n": int(len(bal)), "selected": selected,
+            entry["tasks"][task] = {"n": int(len(bal)), "n_full": int(len(full_table)), "selected": selected,
                                     "arcs": [list(a) for a in models.networks[task].arcs],
                                     "full_arcs": [list(a) for a in full.networks[task].arcs]}
             bar.update()
@@ -330,6 +365,7 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
             entry["n_demos"] = len(demos)
         entry["extra_features"] = list(robot_extra_features.get(hand, ()))
         entry["label_states"] = list(robot_label_states.get(hand, ()))
+        entry["full_data"] = "all" if hand in robot_all_grasps else "balanced"
         manifest["hands"][hand] = entry | {"settings": settings}
     bar.close()
     atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1))

@@ -111,9 +111,9 @@ def test_features_shapes_ranges_and_meaning(db, hand):
 
 @pytest.mark.parametrize("hand", HAND_NAMES)
 def test_extra_features_from_the_table_match_each_records_hand(db, hand):
-    """rcoc, zspan and hcoc as `table_features(extra=True)` derives them, against each record's contacts, fingertips
-    and rebuilt object; the object frame's origin is the box centre, so zspan lies in [-1, 1] but for fingertips
-    that reach past the box."""
+    """rcoc, zspan, hcoc, wreach and oaxis as `table_features(extra=True)` derives them, against each record's
+    contacts, fingertips and rebuilt object; the object frame's origin is the box centre, so zspan lies in [-1, 1]
+    but for fingertips that reach past the box."""
     recs = {r.grasp_id: r for r in _featured(db, hand)}
     table = load_table(db, hand)
     data = table_features(table, hand, extra=True)
@@ -131,6 +131,12 @@ def test_extra_features_from_the_table_match_each_records_hand(db, hand):
         np.testing.assert_allclose(data["rcoc"][i], pts.mean(axis=0) / r.features["size"], atol=1e-12)
         np.testing.assert_allclose(data["zspan"][i], [z.min() / (h / 2), z.max() / (h / 2)], atol=1e-12)
         np.testing.assert_allclose(data["hcoc"][i], [pts[:, 2].mean() / h], atol=1e-12)
+        half_width = make_object(r.object_class, r.object_seed).size[1] / 2
+        np.testing.assert_allclose(data["wreach"][i], [max(abs(p[1]) for p in pts) / half_width], atol=1e-12)
+        thumb, index = np.asarray(r.fingertips, float).reshape(-1, 3)[:2]
+        angle = np.arctan2(index[1] - thumb[1], index[0] - thumb[0])  # the opposition axis about the z axis
+        np.testing.assert_allclose(data["oaxis"][i], [abs(np.cos(angle))], atol=1e-9)
+        assert 0.0 <= data["wreach"][i, 0] <= 1.0 + 1e-6  # the contacts lie on the object
         assert data["zspan"][i, 0] <= data["zspan"][i, 1]
         assert np.all(np.abs(data["rcoc"][i]) <= 0.5 + 1e-6)  # the contacts lie on the object
         checked += 1
@@ -147,6 +153,13 @@ def test_extra_features_of_a_hand_made_grasp_and_of_no_hand():
     np.testing.assert_allclose(f["rcoc"], [0.0, 0.0, -0.01 / 0.10])
     np.testing.assert_allclose(f["zspan"], [-1.0, 0.9])  # a fingertip at the base, one 5 mm below the top
     np.testing.assert_allclose(f["hcoc"], [-0.01 / 0.10])  # the contacts' centre 1 cm below the middle
+    np.testing.assert_allclose(f["wreach"], [0.0])  # both contacts on the x axis: nothing across the width
+    np.testing.assert_allclose(f["oaxis"], [0.04 / np.hypot(0.04, 0.01)])  # thumb -> index nearly along -x
+    across = extra_features(size, [[0.0, -0.03, 0.0]], [[0.0, -0.04, 0.0], [0.0, 0.04, 0.0]])
+    np.testing.assert_allclose(across["wreach"], [0.03 / 0.04])  # a contact 3 cm off the middle, of 4 cm
+    np.testing.assert_allclose(across["oaxis"], [0.0])  # the fingers close across the object's x axis
+    above = extra_features(size, [[0.0, 0.0, 0.05]], [[0.0, 0.0, 0.06], [0.0, 0.0, 0.05]])
+    np.testing.assert_allclose(above["oaxis"], [0.0])  # a vertical opposition axis has no direction along x
     with pytest.raises(DimensionError, match="contact or fingertip"):
         extra_features(size, np.zeros((0, 3)), np.zeros((0, 3)))
 

@@ -508,6 +508,8 @@ def test_the_affording_count_is_the_tutors_verdict_on_the_simulated_grasps():
             np.testing.assert_allclose(g.features["rcoc"], pts.mean(axis=0) / obj.size, atol=1e-9)
             np.testing.assert_allclose(g.features["zspan"], np.array([z.min(), z.max()]) / (obj.size[2] / 2),
                                        atol=1e-9)
+            np.testing.assert_allclose(g.features["wreach"], [np.abs(pts[:, 1]).max() / (obj.size[1] / 2)],
+                                       atol=1e-9)
             verdicts[id(g)] = bool(tutor(rec)[out.true_task])
             expected += verdicts[id(g)]
         assert out.affording_simulated == expected

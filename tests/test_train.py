@@ -126,6 +126,35 @@ def test_robot_full_networks_see_the_extra_features_as_children_of_t_and_the_cla
                      progress=False)
 
 
+def test_robot_all_grasps_trains_the_full_networks_on_every_grasp(small_db, tmp_path):
+    """The full networks of a hand in robot_all_grasps learn each task's base rate among all its stable labelled
+    grasps (counted here from the database); the balanced sets' is one half, and the `select` networks stay so."""
+    from taskgrasp_skill.database import load_table, task_column
+
+    every = train_models(small_db, tmp_path / "all", hands=["sdh"], seed=0, progress=False,
+                         robot_all_grasps=("sdh",))
+    balanced = train_models(small_db, tmp_path / "bal", hands=["sdh"], seed=0, progress=False,
+                            robot_all_grasps=())
+    assert every["robot_all_grasps"] == ["sdh"] and balanced["robot_all_grasps"] == []
+    assert every["hands"]["sdh"]["full_data"] == "all" and balanced["hands"]["sdh"]["full_data"] == "balanced"
+    table = load_table(small_db, "sdh", stable_only=True, labelled_only=True)
+    full_all = HandModels.load(tmp_path / "all" / "sdh" / "full", "sdh").networks
+    full_bal = HandModels.load(tmp_path / "bal" / "sdh" / "full", "sdh").networks
+    for task in full_all:
+        labels = np.asarray(table.column(task_column(task)).to_pylist(), dtype=bool)
+        assert every["hands"]["sdh"]["tasks"][task]["n_full"] == len(labels)
+        assert balanced["hands"]["sdh"]["tasks"][task]["n_full"] == balanced["hands"]["sdh"]["tasks"][task]["n"]
+        # the prior p(T = 1), no evidence: the Bayesian estimate is within a pseudo-count of the frequency
+        assert full_all[task].posterior("T")[1] == pytest.approx(labels.mean(), abs=0.02), task
+        assert full_bal[task].posterior("T")[1] == pytest.approx(0.5, abs=0.02), task
+        select = (tmp_path / "all" / "sdh" / "select" / task / "network.bif").read_text()
+        assert select == (tmp_path / "bal" / "sdh" / "select" / task / "network.bif").read_text()  # balanced
+    with pytest.raises(UnknownNameError, match="human"):
+        train_models(small_db, tmp_path / "x", hands=["sdh"], robot_all_grasps=("human",), progress=False)
+    with pytest.raises(InvalidInputError, match="robot_all_grasps"):
+        train_models(small_db, tmp_path / "x", hands=["sdh"], robot_all_grasps="sdh", progress=False)
+
+
 def test_the_command_line_names_each_hands_extra_features(small_db, tmp_path, capsys):
     from taskgrasp_skill.cli import main
 
@@ -134,15 +163,18 @@ def test_the_command_line_names_each_hands_extra_features(small_db, tmp_path, ca
                  "--robot-extra-features", "sdh=hcoc,zspan", "armar", "--robot-label-states", "sdh"]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["hands"]["sdh"]["extra_features"] == ["hcoc", "zspan"]
-    assert manifest["robot_extra_features"]["armar"] == ["rcoc", "zspan", "hcoc"]  # a bare name: its defaults
+    assert manifest["robot_extra_features"]["armar"] == ["rcoc", "zspan", "hcoc", "wreach", "oaxis"]  # its defaults
     assert manifest["hands"]["sdh"]["label_states"] == []  # a bare name: none label-aware
+    assert manifest["robot_all_grasps"] == ["armar"]  # the default
     for net in HandModels.load(out / "sdh" / "full", "sdh").networks.values():
         assert {"hcoc", "zspan"} <= set(net.variables_) and "rcoc" not in net.variables_
         assert isinstance(net.discretizers_["hcoc"], BinsDiscretizer)
     assert main(["train", "--db", str(small_db), "--out", str(tmp_path / "a"), "--hand", "sdh", "--quiet",
-                 "--robot-extra-features", "sdh=hcoc", "armar", "--robot-label-states", "armar=hcoc"]) == 0
+                 "--robot-extra-features", "sdh=hcoc", "armar", "--robot-label-states", "armar=hcoc",
+                 "--robot-all-grasps", "sdh"]) == 0
     manifest = json.loads((tmp_path / "a" / "manifest.json").read_text())
     assert manifest["robot_label_states"] == {"armar": ["hcoc"], "sdh": ["hcoc"]}  # the SDH keeps its default
+    assert manifest["robot_all_grasps"] == ["sdh"] and manifest["hands"]["sdh"]["full_data"] == "all"
     capsys.readouterr()
     for bad, says in ((["--robot-extra-features", "sdh=height"], "unknown extra feature 'height'"),
                       (["--robot-label-states", "sdh=rcoc"], "'rcoc'")):  # 3-D: no label-aware states
