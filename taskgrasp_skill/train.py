@@ -94,8 +94,10 @@ ROBOT_LABEL_STATES: dict[str, tuple[str, ...]] = {"sdh": ("hcoc",), "armar": ("h
 # The robot's networks rank the grasps of one object, for which the task's base rate among the database's
 # grasps is no harm; the `select` networks of the paper's experiments stay on the balanced sets.
 # Offline (the Armar-like hand's rehearsed grasps, seeds 1000-1099, 2000-2099 and 4000-4099; with wreach and
-# oaxis): an affording grasp chosen in 84 -> 94 of 113 episodes (docs/loop_findings.md, "Every grasp of the
-# database for the robot's networks").
+# oaxis): an affording grasp chosen in 84 -> 94 of 113 episodes; in the loop 88 / 82 / 93% -> 90 / 92 / 95% on
+# seeds 1000 / 2000 / 3000-3099 (playing 37 -> 45 of 51), 86% on the fresh 5000-5099. The SDH's mug episodes lose
+# offline with every grasp (66 -> 55 of 111), so it keeps the balanced sets (docs/loop_findings.md, "Every grasp
+# of the database for the robot's networks").
 ROBOT_ALL_GRASPS: tuple[str, ...] = ("armar",)
 
 
