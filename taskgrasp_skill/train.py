@@ -148,11 +148,8 @@ def extra_features_by_hand(robot_extra_features: Mapping[str, Sequence[str]] | S
         raise InvalidInputError(f"robot_extra_features must be robot hand names or a mapping of them to feature "
                                 f"names; got the string {robot_extra_features!r}")
     if not isinstance(robot_extra_features, Mapping):
-        if not all(isinstance(h, str) for h in robot_extra_features):
-            raise InvalidInputError(f"robot_extra_features must be robot hand names; got {robot_extra_features!r}")
-        for h in robot_extra_features:
-            check_name("robot hand", h, ROBOT_HAND_NAMES)
-        robot_extra_features = {h: ROBOT_EXTRA_FEATURES[h] for h in robot_extra_features}
+        hands = _robot_hands(robot_extra_features, "robot_extra_features")
+        robot_extra_features = {h: ROBOT_EXTRA_FEATURES[h] for h in hands}
     return _names_by_hand(robot_extra_features, "robot_extra_features", "extra feature", EXTRA_FEATURE_NAMES)
 
 
