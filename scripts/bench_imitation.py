@@ -15,7 +15,8 @@ and robosuite floor).
 
 The scene and the skill are the defaults unless `--upside-down` (the classes standing on their rim; none
 given: all upright), `--on-side` (the classes lying on their side on rails; they leave the upside-down
-ones), `--face-points` (the skill's planner aim points along each face, `TaskGraspSkill(face_points=)`) or
+ones), `--face-points` (the skill's planner aim points along each face, `TaskGraspSkill(face_points=)`; `0` alone
+gives the SDH the face centres, as the database's) or
 `--check-advance` (how far the simulated check's palm may advance while the fingers close, in metres,
 `TaskGraspSkill(check_advance=)`) or `--rehearse` (how many grasps the skill tries with the robot before
 choosing, `TaskGraspSkill(rehearse=)`; 0 chooses on the simulated check alone) or `--object-prior` (the
@@ -80,7 +81,8 @@ def main() -> None:
     ap.add_argument("--upside-down", nargs="*", default=None, help="classes standing on their rim (none: all upright)")
     ap.add_argument("--on-side", nargs="+", default=None, help="classes lying on their side on two rails")
     ap.add_argument("--face-points", nargs="+", type=float, default=None,
-                    help="the skill planner's aim points along each face, as fractions (0: the centre)")
+                    help="the skill planner's aim points along each face, as fractions (0: the centre; default: the "
+                         "hand's, SDH 0 0.85, Armar 0)")
     ap.add_argument("--check-advance", type=float, default=None,
                     help="metres the simulated check's palm may advance while the fingers close (default: no cap)")
     ap.add_argument("--rehearse", type=int, default=None,

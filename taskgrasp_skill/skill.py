@@ -62,6 +62,7 @@ class HandDefaults:
     rehearse_pool: str  # REHEARSE_POOLS: the grasps those may come from
     decision: str  # DECISIONS: act on the goal distribution or on t* alone
     rehearse_more: int = 0  # further grasps of the pool tried, REHEARSAL_BLOCK at a time, while none is confident
+    face_points: tuple[float, ...] = (0.0,)  # the planner's aim points along each face (planner.plan_grasps)
 
 
 # Both hands' checks refuse many grasps their compliant arms hold (the weld shoves the object, "Every reachable
@@ -85,7 +86,14 @@ class HandDefaults:
 # confident grasp among the first eight; with rehearse_more=8 (its networks then on balanced sets) seeds 4000-4099
 # went 78% -> 80%, 2000-2099 stayed alike and 1000-1099 went 88% -> 87%, so it stays at 0 ("The Armar-like
 # hand's height in label-aware states").
-HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "map", rehearse_more=8), "armar": HandDefaults(8, "closed", "map")}
+# The SDH's fingers stand on a circle as wide as the mug, so from above they cannot close round the upturned mug's
+# base: they hook its edge and slide to the rim on the robot. Aim points 0.85 of the way from each side face's
+# centre to its ends (planner.plan_grasps; the database's hypotheses aim at the centres) add side grasps of the
+# wall by the base, which its networks now tell apart (hcoc cut where the label changes): over seeds 1000-3099,
+# 85.7% -> 90.3% (dish washing 32 -> 49 of 65, pouring 38 -> 35 of 46), on the fresh 4000-5099 82% -> 85.5%
+# (docs/loop_findings.md, "Aim points by the upturned mug's base").
+HAND_DEFAULTS = {"sdh": HandDefaults(8, "closed", "map", rehearse_more=8, face_points=(0.0, 0.85)),
+                 "armar": HandDefaults(8, "closed", "map")}
 # A rehearsed grasp the robot held whose affordance reaches this is more likely than not to serve the task, by
 # the networks' own posterior: no further grasps are rehearsed (`rehearse_more`).
 REHEARSAL_CONFIDENT = 0.5
@@ -323,7 +331,7 @@ class TaskGraspSkill:
         goal_networks: str = "full",
         decision: str | None = None,
         check_advance: float | None = None,
-        face_points: tuple[float, ...] = (0.0,),
+        face_points: tuple[float, ...] | None = None,
         rehearse: int | None = None,
         rehearse_pool: str | None = None,
         object_prior: str = "table",
@@ -348,10 +356,11 @@ class TaskGraspSkill:
         # robot held reaches an affordance of REHEARSAL_CONFIDENT (the time goes only to unconvincing episodes)
         self.rehearse_more = check_rehearse(defaults.rehearse_more if rehearse_more is None else rehearse_more,
                                             "rehearse_more")
-        # face_points: the planner's aim points along each face (planner.plan_grasps); the face centres alone by
-        # default, as the database's. A mug lying on its side is grasped low only from points towards its base
-        # (with (0, 0.85) the SDH finds an affording dish-washing grasp in 18 of 19 episodes, 8 without)
-        self.face_points = check_face_points(face_points)
+        # face_points: the planner's aim points along each face (planner.plan_grasps); (0,) is the face centres
+        # alone, as the database's. A mug lying on its side is grasped low only from points towards its base
+        # (with (0, 0.85) the SDH finds an affording dish-washing grasp in 18 of 19 episodes, 8 without), and
+        # the SDH's default adds them for the upturned mug too (HAND_DEFAULTS)
+        self.face_points = check_face_points(defaults.face_points if face_points is None else face_points)
         # check_advance caps how far the simulated check's palm advances while the fingers close; None: the
         # whole gap the squeeze waypoint commands. The compliant arm achieves less (the SDH's palm 0-11 mm on
         # hammers and mugs where the check's weld goes 11-28 mm), but a 1 cm cap moved task success by +4 / -5

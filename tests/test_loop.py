@@ -332,6 +332,41 @@ def test_the_object_prior_is_the_table_or_the_database():
 
 
 @pytest.mark.parametrize("robot", ["sdh", "armar"])
+def test_each_hand_aims_at_its_default_face_points(robot):
+    """The SDH's planner also aims at points 0.85 of the way from the mug's side faces' centres to their ends along
+    its height (`HAND_DEFAULTS`: grasps by the upturned mug's base), the Armar-like hand's at the face centres alone,
+    and face_points=(0,) gives the SDH the centres alone: the aim heights against the mug's boxes."""
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=load_demos(MODELS), seed=5)
+    env.reset()
+    mug = next(c for c in env.candidates() if c.instance.object_class == "mug")
+    centres, ends = [], []  # aim heights (object z) of face centres, and of the points towards a side face's ends
+    for b in mug.instance.boxes:
+        R = b.rotation()
+        up = int(np.argmax(np.abs(R[2, :])))  # the box axis nearest the mug's height axis
+        for axis in range(3):
+            for sign in (1.0, -1.0):
+                z = b.center[2] + sign * b.half_sizes[axis] * R[2, axis]
+                centres.append(z)
+                if axis != up and b.half_sizes[up] >= 0.03:
+                    ends += [z + 0.85 * b.half_sizes[up] * R[2, up], z - 0.85 * b.half_sizes[up] * R[2, up]]
+    assert ends and min(abs(e - c) for e in ends for c in centres) > 1e-3  # the two kinds of aim tell apart
+
+    def aims_towards_ends(skill) -> int:
+        face = [g.hypothesis for g in skill.rank_grasps(mug, "dish_washing") if g.hypothesis.source == "face"]
+        z = np.array([h.target[2] for h in face])
+        assert len(z) and np.all(np.abs(z[:, None] - np.array(centres + ends)[None, :]).min(axis=1) < 1e-9)
+        return int((np.abs(z[:, None] - np.array(ends)[None, :]).min(axis=1) < 1e-9).sum())
+
+    options = dict(seed=0, rehearse=0, n_hypotheses=120)
+    if robot == "sdh":
+        assert aims_towards_ends(TaskGraspSkill(robot, MODELS, **options)) > 0
+        assert aims_towards_ends(TaskGraspSkill(robot, MODELS, face_points=(0.0,), **options)) == 0
+    else:
+        assert aims_towards_ends(TaskGraspSkill(robot, MODELS, **options)) == 0
+    env.close()
+
+
+@pytest.mark.parametrize("robot", ["sdh", "armar"])
 def test_each_hand_plans_for_its_default_decision(robot):
     """Both hands act on t* alone by default (`HAND_DEFAULTS`), and on the goal distribution with
     decision="bayes": the planned object's p(o) is the one `select_object` gives for that target, and not the
