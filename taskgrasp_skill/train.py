@@ -33,7 +33,7 @@ from tqdm import tqdm
 from taskgrasp_skill.bn import TaskNetwork, Variable
 from taskgrasp_skill.database import balanced_dataset, feature_variables, load_table, table_features
 from taskgrasp_skill.database.schema import row_to_record, task_column
-from taskgrasp_skill.database.storage import hand_dir, read_metadata
+from taskgrasp_skill.database.storage import hand_dir, read_metadata, task_labels
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
 from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, EXTRA_FEATURES, TASKS
 from taskgrasp_skill.hands import HAND_NAMES, ROBOT_HAND_NAMES
@@ -339,17 +339,18 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
                  if table.schema.metadata else "", "n_labelled": len(ids), "n_train": int((~hold).sum()),
                  "tasks": {}}
         models, full = HandModels(hand), HandModels(hand)
+        extra = robot_extra_features.get(hand, ())
+        # every grasp's features, derived once for all tasks (only the label differs; ROBOT_ALL_GRASPS)
+        all_feats = table_features(train_table, hand, extra=bool(extra)) if hand in robot_all_grasps else None
         for task in tasks:
             bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample",
                                    same_class_negatives=0.0 if hand == "human" else robot_same_class_negatives)
-            extra = robot_extra_features.get(hand, ())
             feats = table_features(bal, hand, task, extra=bool(extra))
             selected = select_task_features(feats, hand, seed=seed)
             models.networks[task] = train_task_network(feats, hand, selected, seed=seed)
             full_table, full_feats = bal, feats
-            if hand in robot_all_grasps:  # every grasp, not the balanced set (ROBOT_ALL_GRASPS)
-                full_table = train_table
-                full_feats = table_features(train_table, hand, task, extra=bool(extra))
+            if all_feats is not None:  # every grasp, not the balanced set (ROBOT_ALL_GRASPS)
+                full_table, full_feats = train_table, all_feats | {"T": task_labels(train_table, task)}
             full.networks[task] = train_task_network(full_feats, hand, None, seed=seed, extra=extra,
                                                      label_states=robot_label_states.get(hand, ()))
             entry["tasks"][task] = {"n": int(len(bal)), "n_full": int(len(full_table)), "selected": selected,

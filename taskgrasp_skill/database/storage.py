@@ -443,13 +443,18 @@ def table_features(table: pa.Table, hand: str, task: str | None = None, target: 
     if task is not None:
         if target in out:
             raise InvalidInputError(f"target name {target!r} collides with a feature")
-        name = task_column(task)
-        check_name("task", task, [c[len(TASK_PREFIX):] for c in table.column_names if c.startswith(TASK_PREFIX)])
-        col = table.column(name)
-        if col.null_count:
-            raise InvalidInputError(f"column {name!r} has unlabelled rows; select stable labelled grasps")
-        out[target] = np.asarray(col.to_pylist(), dtype=np.int64)
+        out[target] = task_labels(table, task)
     return out
+
+
+def task_labels(table: pa.Table, task: str) -> np.ndarray:
+    """The 0/1 labels of `task` for every row of a database table (InvalidInputError on unlabelled rows)."""
+    name = task_column(task)
+    check_name("task", task, [c[len(TASK_PREFIX):] for c in table.column_names if c.startswith(TASK_PREFIX)])
+    col = table.column(name)
+    if col.null_count:
+        raise InvalidInputError(f"column {name!r} has unlabelled rows; select stable labelled grasps")
+    return np.asarray(col.to_pylist(), dtype=np.int64)
 
 
 def load_features(db_dir: str | os.PathLike, hand: str, task: str | None = None, target: str = "T",
