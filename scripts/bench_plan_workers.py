@@ -3,7 +3,10 @@
 Runs each seeded episode twice in this process, one after the other: with `TaskGraspSkill(plan_workers=1)`
 (the baseline, measured in the same run) and with `plan_workers=N`. Prints the wall time per episode and its
 parts (reset with the demonstration, planning, execution) for both, their ratio, and whether every outcome
-came out the same (it must: the workers run the serial plan's own steps).
+came out the same (it must: the workers run the serial plan's own steps), the slowest episode and how many
+took under 10 s. Before and after each hand's episodes it times a fixed probe, PROBE_STEPS env steps at rest
+on the first seed's scene: this machine's speed drifts by up to 1.4x between runs, and the probe tells a slow
+machine from slower code.
 
     python scripts/bench_plan_workers.py [--robots sdh armar] [--seed 1000] [--episodes 5] [--plan-workers N]
 """
@@ -15,6 +18,8 @@ import math
 import time
 
 import numpy as np
+
+PROBE_STEPS = 500  # env steps (each 25 physics steps of 2 ms) of the machine's speed probe
 
 
 def _same(a: dict, b: dict) -> bool:
@@ -32,6 +37,19 @@ def _same(a: dict, b: dict) -> bool:
         elif x != y:
             return False
     return True
+
+
+def _probe(robosuite, robot: str, demos, seed: int, skill) -> float:
+    """Seconds for PROBE_STEPS env steps after a reset, the robot held where it stands (no planning)."""
+    env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=seed)
+    env.reset()
+    action = np.concatenate([env.arm_q(), skill.finger_command(env.finger_q())])
+    t = time.perf_counter()
+    for _ in range(PROBE_STEPS):
+        env.step(action)
+    seconds = time.perf_counter() - t
+    env.close()
+    return seconds
 
 
 def main() -> None:
@@ -57,6 +75,7 @@ def main() -> None:
     for robot in args.robots:
         skills = {w: TaskGraspSkill(robot, folder, plan_workers=w) for w in (1, workers)}
         times = {w: [] for w in skills}
+        probe = [_probe(robosuite, robot, demos, args.seed, skills[1])]
         alike = 0
         for s in range(args.seed, args.seed + args.episodes):
             outcomes = {}
@@ -71,12 +90,16 @@ def main() -> None:
                 outcomes[w] = o
                 env.close()
             alike += _same(outcomes[1], outcomes[workers])
+        probe.append(_probe(robosuite, robot, demos, args.seed, skills[1]))
         base, fast = np.mean(times[1], axis=0), np.mean(times[workers], axis=0)
+        walls = np.array([t[0] for t in times[workers]])
         print(f"{robot}: {args.episodes} episodes (seeds {args.seed}-{args.seed + args.episodes - 1}); "
               f"serial {base[0]:.2f} s/episode (reset {base[1]:.2f}, plan {base[2]:.2f}, execute {base[3]:.2f}); "
               f"{workers} plan workers {fast[0]:.2f} s/episode (reset {fast[1]:.2f}, plan {fast[2]:.2f}, execute "
               f"{fast[3]:.2f}); {base[0] / fast[0]:.2f}x faster, planning {base[2] / fast[2]:.2f}x; "
-              f"outcomes alike in {alike} of {args.episodes}")
+              f"outcomes alike in {alike} of {args.episodes}; with {workers} plan workers the slowest "
+              f"{walls.max():.2f} s, {int((walls < 10.0).sum())} of {args.episodes} under 10 s; machine probe "
+              f"{probe[0]:.2f} s before and {probe[1]:.2f} s after for {PROBE_STEPS} env steps")
 
 
 if __name__ == "__main__":
