@@ -86,6 +86,9 @@ class HandDefaults:
 # confident grasp among the first eight; with rehearse_more=8 (its networks then on balanced sets) seeds 4000-4099
 # went 78% -> 80%, 2000-2099 stayed alike and 1000-1099 went 88% -> 87%, so it stays at 0 ("The Armar-like
 # hand's height in label-aware states").
+# Six rehearsals instead of eight would save the Armar-like hand a round of two (about 0.6-1.0 s an episode)
+# but cost 6 of 500 episodes (89.8% -> 88.6% over seeds 1000-5099, six of the seven lost on the mug), so it keeps
+# eight ("The Armar-like hand's episode time").
 # The SDH's fingers stand on a circle as wide as the mug, so from above they cannot close round the upturned mug's
 # base: they hook its edge and slide to the rim on the robot. Aim points 0.85 of the way from each side face's
 # centre to its ends (planner.plan_grasps; the database's hypotheses aim at the centres) add side grasps of the
