@@ -39,8 +39,10 @@ def _same(a: dict, b: dict) -> bool:
     return True
 
 
-def _probe(robosuite, robot: str, demos, seed: int, skill) -> float:
+def _probe(robot: str, demos, seed: int, skill) -> float:
     """Seconds for PROBE_STEPS env steps after a reset, the robot held where it stands (no planning)."""
+    import robosuite
+
     env = robosuite.make("TaskGraspImitation", robots="Panda", robot_hand=robot, demos=demos, seed=seed)
     env.reset()
     action = np.concatenate([env.arm_q(), skill.finger_command(env.finger_q())])
@@ -75,7 +77,7 @@ def main() -> None:
     for robot in args.robots:
         skills = {w: TaskGraspSkill(robot, folder, plan_workers=w) for w in (1, workers)}
         times = {w: [] for w in skills}
-        probe = [_probe(robosuite, robot, demos, args.seed, skills[1])]
+        probe = [_probe(robot, demos, args.seed, skills[1])]
         alike = 0
         for s in range(args.seed, args.seed + args.episodes):
             outcomes = {}
@@ -90,7 +92,7 @@ def main() -> None:
                 outcomes[w] = o
                 env.close()
             alike += _same(outcomes[1], outcomes[workers])
-        probe.append(_probe(robosuite, robot, demos, args.seed, skills[1]))
+        probe.append(_probe(robot, demos, args.seed, skills[1]))
         base, fast = np.mean(times[1], axis=0), np.mean(times[workers], axis=0)
         walls = np.array([t[0] for t in times[workers]])
         print(f"{robot}: {args.episodes} episodes (seeds {args.seed}-{args.seed + args.episodes - 1}); "
