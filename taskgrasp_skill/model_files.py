@@ -7,6 +7,8 @@ alone, so it never imports the trainer. A models folder holds
     <hand>/select/<task>/         the task's network over its HITON-selected features (the experiments)
     <hand>/full/<task>/           the task's network over every feature (the skill)
     demos.json                    held-out human grasps per task, for the imitation world
+    demos_test.json               human grasps of trials past the training database (the benchmark's test split)
+    <hand>/klr/<task>.npz         a robot hand's KLR baseline per task (the benchmark's klr policy)
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from taskgrasp_skill.features import TASKS
 
 MANIFEST = "manifest.json"
 DEMOS = "demos.json"
+TEST_DEMOS = "demos_test.json"  # the benchmark's test demonstrations: human trials past the training database
 
 
 @dataclass
@@ -67,9 +70,23 @@ def check_models_dir(models_dir: str | Path) -> Path:
     return folder
 
 
-def load_demos(models_dir: str | Path) -> list:
-    """The held-out human demonstrations saved beside the models, as `DemoGrasp`s."""
-    path = check_models_dir(models_dir) / DEMOS
+def demo_entry(row: dict, task: str) -> dict:
+    """A human database row as a demonstration of `task`, as a demos file holds it."""
+    return {"task": task, "grasp_id": row["grasp_id"], "object_class": row["object_class"],
+            "object_seed": int(row["object_seed"]), "object_params": json.loads(row["object_params"]),
+            "object_T_palm_trigger": list(row["object_T_palm_trigger"]),
+            "preshape": json.loads(row["hypothesis"])["preshape"]}
+
+
+def load_demos(models_dir: str | Path, name: str = DEMOS) -> list:
+    """The human demonstrations saved beside the models (`name`: which file), as `DemoGrasp`s."""
+    path = check_models_dir(models_dir) / name
+    return read_demos(path)
+
+
+def read_demos(path: str | Path) -> list:
+    """The human demonstrations in a demos file, as `DemoGrasp`s."""
+    path = Path(path)
     try:
         entries = json.loads(path.read_text())
     except (OSError, ValueError) as exc:

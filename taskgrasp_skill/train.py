@@ -42,7 +42,7 @@ from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, chec
 from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, EXTRA_FEATURES, TASKS
 from taskgrasp_skill.hands import HAND_NAMES, ROBOT_HAND_NAMES
 from taskgrasp_skill.io import atomic_write_text, check_output_dir, check_output_file
-from taskgrasp_skill.model_files import DEMOS, MANIFEST, HandModels
+from taskgrasp_skill.model_files import DEMOS, MANIFEST, HandModels, demo_entry
 from taskgrasp_skill.selection import select_features
 from taskgrasp_skill.validation import check_share
 
@@ -306,13 +306,7 @@ def _demo_entries(table: pa.Table, tasks: Sequence[str], seed: int, exact=None,
         if exact is not None and len(clear) >= config.min_clear_demos:
             pos = clear
         for k in rng.permutation(len(pos))[:config.max_demos_per_task]:
-            r = pos[int(k)]
-            out.append({
-                "task": task, "grasp_id": r["grasp_id"], "object_class": r["object_class"],
-                "object_seed": int(r["object_seed"]), "object_params": json.loads(r["object_params"]),
-                "object_T_palm_trigger": list(r["object_T_palm_trigger"]),
-                "preshape": json.loads(r["hypothesis"])["preshape"],
-            })
+            out.append(demo_entry(pos[int(k)], task))
     return out
 
 

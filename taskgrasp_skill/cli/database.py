@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from taskgrasp_skill.cli.common import positive_int
+from taskgrasp_skill.cli.common import non_negative_int, positive_int
 
 # The handlers import what they run when they run, so `taskgrasp --help` stays light (nothing imports the CLI).
 STABILITY_CHOICES = ("dexgraspbench",)  # taskgrasp_skill.trials.STABILITY_PROTOCOLS, without importing MuJoCo
@@ -27,7 +27,7 @@ def _generate(args: argparse.Namespace) -> int:
     try:
         report = generate(args.out, hands, trials=args.trials, workers=args.workers, config=config, tutor=tutor,
                           executor=args.executor, chunk_size=args.chunk_size, progress=not args.quiet,
-                          overwrite=args.overwrite)
+                          overwrite=args.overwrite, first_trial=args.first_trial)
     except GenerationInterrupted as exc:
         print(exc.summary(), file=sys.stderr)
         return 130  # the shell's code for a process ended by SIGINT
@@ -77,6 +77,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="hand(s) to simulate (default: all)")
     p.add_argument("--trials", type=positive_int, default=None,
                    help="trials per hand (default: per hand, taskgrasp_skill.database.generate.DEFAULT_TRIALS)")
+    p.add_argument("--first-trial", type=non_negative_int, default=0, metavar="I",
+                   help="run trials I..I+N-1 instead of 0..N-1, I a multiple of the chunk size (e.g. 15000: human "
+                        "trials past the default database, demonstrations no model saw) (default: 0)")
     p.add_argument("--workers", type=positive_int, default=None,
                    help="parallel worker processes (default: the number of CPUs)")
     p.add_argument("--out", default="taskgrasp_db", help="database folder (default: %(default)s)")

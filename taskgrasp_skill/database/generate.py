@@ -183,7 +183,8 @@ def _check_chunk_size(chunk_size: object, config: TrialConfig) -> None:
 
 
 def _prepare_hand(out_dir: Path, hand: str, n: int, config: TrialConfig, tutor: object, chunk_size: int | None,
-                  overwrite: bool) -> tuple[dict, HandReport, list[tuple[int, int]], list[tuple[int, int, Path]]]:
+                  overwrite: bool, first_trial: int = 0
+                  ) -> tuple[dict, HandReport, list[tuple[int, int]], list[tuple[int, int, Path]]]:
     """Check or create the hand's metadata, validate its chunks; return what is left to run."""
     folder = hand_dir(out_dir, hand)
     tasks = check_tutor(tutor)
@@ -196,6 +197,8 @@ def _prepare_hand(out_dir: Path, hand: str, n: int, config: TrialConfig, tutor: 
     if chunk_size is None:
         chunk_size = old["chunk_size"] if old else DEFAULT_CHUNK_INSTANCES * config.trials_per_instance
     _check_chunk_size(chunk_size, config)
+    if first_trial % chunk_size:
+        raise InvalidInputError(f"the first trial {first_trial} is not a multiple of the chunk size {chunk_size}")
     meta = build_metadata(hand, tasks, config, tutor.to_dict(), chunk_size)
     if overwrite:
         for p in folder.iterdir() if folder.is_dir() else ():
@@ -232,7 +235,8 @@ def _prepare_hand(out_dir: Path, hand: str, n: int, config: TrialConfig, tutor: 
     for _, _, path in superseded:
         report.removed.append(path.name)
         path.unlink()
-    planned = [(a, min(a + chunk_size, n) - 1) for a in range(0, n, chunk_size)]
+    end = first_trial + n
+    planned = [(a, min(a + chunk_size, end) - 1) for a in range(first_trial, end, chunk_size)]
     report.chunks_planned = len(planned)
     todo = []
     for a, b in planned:
@@ -330,9 +334,12 @@ def generate(
     chunk_size: int | None = None,
     progress: bool = True,
     overwrite: bool = False,
+    first_trial: int = 0,
 ) -> GenerateReport:
     """Run the missing chunks of trials 0..N-1 of each hand into `out_dir` (resumes; see module doc).
 
+    `first_trial`: run trials first_trial..first_trial+N-1 instead (a multiple of the chunk size), e.g. trials past
+    the default database's for demonstrations no model saw; the trials are the same as in a database from 0.
     `tutor`: a tutor object, 'module:callable', or None for `taskgrasp_skill.tutor.default_tutor(seed)`
     with the config's base seed. `chunk_size` defaults to the existing database's, else 4 instances.
     Every argument and the output folder are checked before anything is created. An interruption
@@ -341,6 +348,8 @@ def generate(
     t0 = time.perf_counter()
     hands, workers, config, tutor, counts = _check_arguments(hands, trials, workers, config, tutor, executor,
                                                              chunk_size)
+    if isinstance(first_trial, bool) or not isinstance(first_trial, int) or first_trial < 0:
+        raise InvalidInputError(f"the first trial must be a non-negative integer; got {first_trial!r}")
     out = check_output_dir(out_dir, "database folder")
     for h in hands:
         check_output_dir(hand_dir(out, h), f"{h} database folder")
@@ -350,7 +359,8 @@ def generate(
     try:
         for h in hands:
             locks.append(_Lock(hand_dir(out, h)))
-            meta, rep, todo, valid[h] = _prepare_hand(out, h, counts[h], config, tutor, chunk_size, overwrite)
+            meta, rep, todo, valid[h] = _prepare_hand(out, h, counts[h], config, tutor, chunk_size, overwrite,
+                                                        first_trial)
             report.hands[h] = rep
             folder = hand_dir(out, h)
             jobs += [ChunkJob(h, a, b, str(folder / chunk_name(a, b)), meta, config, tutor) for a, b in todo]
