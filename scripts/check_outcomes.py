@@ -4,7 +4,7 @@
         [--robots sdh armar] [--seeds S ...] [--workers 2] [--record FILE]
 
 Runs the episodes of the reference (each robot hand's seeds; `--seeds` a subset) on the shipped models and
-the default scene, the way `scripts/bench_imitation.py` does (one skill per worker, reseeded per episode),
+the default scene, the way `taskgrasp benchmark` does (one skill per worker, reseeded per episode),
 and compares each `EpisodeOutcome` with the recorded one field by field: exactly, except the probabilities
 read off single network queries (`task_probability`, `task_probabilities`, `object_probability`), which are
 compared to 1e-12 relative, because pyAgrum's junction-tree inference rounded its sums in an order that

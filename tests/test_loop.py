@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -608,33 +607,6 @@ def test_rate_intervals_are_wilson_score_intervals():
     s = summarize(outcomes)
     assert s["task_success_interval"] == pytest.approx(rate_interval(10, 20))
     assert s["goal_accuracy_interval"] == pytest.approx(rate_interval(15, 20))
-
-
-def test_pooling_bench_runs_refuses_an_episode_twice(tmp_path):
-    """scripts/pool_imitation.py sums the episodes of several runs per hand and refuses to pool a run twice."""
-    import subprocess
-    import sys
-
-    from taskgrasp_skill.loop import EpisodeOutcome
-
-    def run(seeds, successes):
-        rows = [EpisodeOutcome(s, "sdh", "pouring", "mug", "pouring", 0.9, {}, "mug0", "mug", 0.9, 0.5, True, True,
-                               0.1, True, ok, seconds={"total": 1.0}).to_dict() for s, ok in zip(seeds, successes)]
-        return {"sdh": {"summary": {}, "episodes": rows}}
-
-    a, b = tmp_path / "a.json", tmp_path / "b.json"
-    a.write_text(json.dumps(run(range(1000, 1010), [True] * 8 + [False] * 2)))
-    b.write_text(json.dumps(run(range(2000, 2010), [True] * 4 + [False] * 6)))
-    script = Path(__file__).resolve().parents[1] / "scripts" / "pool_imitation.py"
-    out = subprocess.run([sys.executable, str(script), str(a), str(b)], capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    assert "sdh: 20 episodes" in out.stdout and "task success 60.0%" in out.stdout  # (8 + 4) / 20
-    again = subprocess.run([sys.executable, str(script), str(a), str(a)], capture_output=True, text=True)
-    assert again.returncode == 2 and "episode 1000 of sdh is already pooled" in again.stderr
-    bad = tmp_path / "bad.json"
-    bad.write_text("[1, 2")
-    broken = subprocess.run([sys.executable, str(script), str(bad)], capture_output=True, text=True)
-    assert broken.returncode == 2 and "not a bench_imitation.py --json file" in broken.stderr
 
 
 def test_the_checks_palm_advance_can_be_capped():

@@ -1,7 +1,8 @@
 """`taskgrasp benchmark`: the imitation loop measured on sealed seed ranges, policy against policy.
 
-`protocol` holds the splits and the run's settings (`BenchmarkConfig`), `runner` runs the episodes
-resumably over worker processes, and `report` writes what a reader and a script need.
+`protocol` holds the splits and the run's settings (`BenchmarkConfig`), `demos` makes the test split's
+demonstrations, `policies` the policies only a benchmark has (`klr`, `oracle`), `runner` runs the episodes
+resumably over worker processes or Ray tasks, and `report` writes what a reader and a script need.
 """
 
 from taskgrasp_skill.benchmark.protocol import LOSS_CAUSES, SPLITS, BenchmarkConfig, loss_cause, mcnemar_exact, wilson

@@ -117,7 +117,8 @@ def write_report(out_dir: str | Path, rows: Sequence[dict], config: BenchmarkCon
         out_dir: the run's folder.
         rows: every episode's outcome (`run_benchmark`'s result).
         config: what the run measured.
-        run: how it ran: workers, cores, the machine probe before and after (seconds), probe steps.
+        run: how it ran: workers, executor, cores, demonstrations file, the machine probe before and after
+            (seconds), probe steps.
     """
     out = Path(out_dir)
     df = outcomes_table(rows)
@@ -131,7 +132,9 @@ def write_report(out_dir: str | Path, rows: Sequence[dict], config: BenchmarkCon
     mean_episode = float(df["wall_seconds"].mean())
     lines = [f"# Benchmark of the imitation loop: split `{config.split}`", "",
              f"Seeds {config.seeds[0]}-{config.seeds[-1]} ({config.episodes} episodes per hand and policy), "
-             f"policies {', '.join(config.policies)}; {run['workers']} worker processes on {run['cores']} cores. "
+             f"policies {', '.join(config.policies)}, demonstrations `{run.get('demos', '?')}`; "
+             f"{run['workers']} {'Ray tasks at once' if run.get('executor') == 'ray' else 'worker processes'} "
+             f"on {run['cores']} cores. "
              f"Machine probe ({run['probe_steps']} env steps at rest): {run['probe_before']:.2f} s before, "
              f"{run['probe_after']:.2f} s after; mean episode {mean_episode:.1f} s wall "
              f"({mean_episode / max(run['probe_before'], 1e-9):.1f} probes).", "",

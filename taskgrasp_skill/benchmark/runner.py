@@ -1,9 +1,14 @@
-"""Running a benchmark: every (hand, policy, seed) episode once, resumably, over worker processes.
+"""Running a benchmark: every (hand, policy, seed) episode once, resumably, over worker processes or Ray tasks.
 
 Each finished episode is written at once, atomically, to `OUT/episodes/<hand>/<policy>/<seed>.json`; a
 rerun of the same command runs only the episodes whose file is missing, so a killed run loses at most the
 episodes in flight and repeats none. The run's settings are kept in `OUT/settings.json`, and a rerun with
-another split or models folder is refused.
+another split, models folder or demonstrations is refused. An episode depends on its job alone (the skill
+is reseeded per episode), so the process and Ray executors, and any worker count, give the same outcomes.
+
+The demonstrations are the split's: `dev` draws from the models' `demos.json` (grasps held out of the human
+database the networks learnt from, on which the settings were chosen), `test` from `demos_test.json`
+(human trials past that database: see `benchmark.demos`).
 """
 
 from __future__ import annotations
@@ -20,17 +25,21 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from taskgrasp_skill.benchmark.policies import benchmark_policy
 from taskgrasp_skill.benchmark.protocol import BenchmarkConfig
 from taskgrasp_skill.envs.factory import make_imitation_env
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError
 from taskgrasp_skill.io import atomic_write_text, check_output_dir
 from taskgrasp_skill.loop import run_episode
-from taskgrasp_skill.model_files import check_models_dir, default_models_dir, load_demos
-from taskgrasp_skill.skill import TaskGraspSkill, resolve_policy
+from taskgrasp_skill.exceptions import check_name
+from taskgrasp_skill.model_files import DEMOS, TEST_DEMOS, check_models_dir, default_models_dir, load_demos, read_demos
+from taskgrasp_skill.skill import TaskGraspSkill
 
 PROBE_STEPS = 200  # env steps at rest on a fixed scene: the machine's speed, timed in the same run
 PROBE_SEED = 1_000
 SETTINGS = "settings.json"
+SPLIT_DEMOS = {"dev": DEMOS, "test": TEST_DEMOS}  # each split's demonstrations, in the models folder
+EXECUTORS = ("process", "ray")
 Job = tuple[str, str, int]  # (robot hand, policy, seed)
 
 
@@ -50,12 +59,18 @@ def episode_path(out: Path, job: Job) -> Path:
 _WORKER: dict = {}
 
 
-def _init_worker(models: str) -> None:
+def demos_file(models_dir: str | Path, split: str) -> Path:
+    """The demonstrations a split's episodes draw from, in a models folder."""
+    check_name("split", split, SPLIT_DEMOS)
+    return Path(models_dir) / SPLIT_DEMOS[split]
+
+
+def _init_worker(models: str, demos: str) -> None:
     """One BLAS thread per worker (the workers share the cores), and the demonstrations loaded once."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     threadpool_limits(1)
     _WORKER.clear()
-    _WORKER.update(models=models, demos=load_demos(models), skills={})
+    _WORKER.update(models=models, demos=read_demos(demos), demos_path=demos, skills={})
 
 
 def _episode(job: Job) -> dict:
@@ -63,7 +78,8 @@ def _episode(job: Job) -> dict:
     robot, policy, seed = job
     skills = _WORKER["skills"]
     if (robot, policy) not in skills:
-        skills[robot, policy] = TaskGraspSkill(robot, models_dir=_WORKER["models"], policy=resolve_policy(policy))
+        skills[robot, policy] = TaskGraspSkill(robot, models_dir=_WORKER["models"],
+                                               policy=benchmark_policy(policy, _WORKER["models"]))
     skill = skills[robot, policy]
     t0 = time.perf_counter()
     env = make_imitation_env(robot, seed=seed, demos=_WORKER["demos"])
@@ -75,7 +91,7 @@ def _episode(job: Job) -> dict:
 
 def machine_probe(models: str | Path, steps: int = PROBE_STEPS) -> float:
     """Seconds for `steps` env steps with the arm held at rest on a fixed scene (the machine's speed now)."""
-    env = make_imitation_env("sdh", seed=PROBE_SEED, demos=load_demos(models))
+    env = make_imitation_env("sdh", seed=PROBE_SEED, demos=load_demos(models))  # the dev demonstrations: a fixed scene
     env.reset()
     action = np.concatenate([env.arm_q(), np.zeros(len(env.robot_finger_qadr))])
     t0 = time.perf_counter()
@@ -86,15 +102,22 @@ def machine_probe(models: str | Path, steps: int = PROBE_STEPS) -> float:
     return seconds
 
 
+def _ray_episode(models: str, demos: str, job: Job) -> dict:
+    """One episode as a Ray task: the worker process's models and demonstrations loaded on its first task."""
+    if _WORKER.get("models") != models or _WORKER.get("demos_path") != demos:
+        _init_worker(models, demos)
+    return _episode(job)
+
+
 def _check_settings(out: Path, settings: dict) -> None:
-    """Refuse to resume a run made with another split or models folder; record the settings otherwise."""
+    """Refuse to resume a run made with another split, models folder or demonstrations; record the settings."""
     path = out / SETTINGS
     if path.exists():
         try:
             old = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
             raise CorruptFileError(f"{path} cannot be read: {exc}") from exc
-        for key in ("split", "models"):
+        for key in ("split", "models", "demos", "demos_sha256"):
             if old.get(key) != settings[key]:
                 raise InvalidInputError(f"{out} holds a benchmark with {key} {old.get(key)!r}, not {settings[key]!r}: "
                                         f"use another --out")
@@ -102,29 +125,39 @@ def _check_settings(out: Path, settings: dict) -> None:
 
 
 def run_benchmark(out_dir: str | Path, config: BenchmarkConfig, models_dir: str | Path | None = None,
-                  workers: int = 1, progress: bool = True) -> list[dict]:
+                  workers: int = 1, progress: bool = True, executor: str = "process",
+                  demos: str | Path | None = None) -> list[dict]:
     """Run every episode of `config` not yet in `out_dir`, and return every episode's outcome there.
 
     Args:
         out_dir: the run's folder (made if missing; a rerun resumes it).
         config: hands, policies, split and episodes.
         models_dir: the trained models (None: the shipped ones).
-        workers: worker processes, each running whole episodes.
+        workers: worker processes (or Ray tasks at once), each running whole episodes.
         progress: show a progress bar.
+        executor: "process" (a local pool) or "ray" (Ray tasks, on the running cluster if `ray.init` was done,
+            else on a local one of `workers` CPUs).
+        demos: the demonstrations file (None: the split's in the models folder, `demos_file`).
 
     Raises:
         InvalidInputError: an output folder that cannot be written, or one holding another run.
+        CorruptFileError: a demonstrations file that cannot be read.
     """
+    check_name("executor", executor, EXECUTORS)
     out = check_output_dir(out_dir, "--out")
     models = str(check_models_dir(models_dir if models_dir is not None else default_models_dir()))
+    demos = str(Path(demos) if demos is not None else demos_file(models, config.split))
+    read_demos(demos)  # a missing or malformed file is refused before anything runs
     for p in config.policies:
-        resolve_policy(p)  # an unknown policy is refused before anything runs
+        benchmark_policy(p, models)  # an unknown policy is refused before anything runs
     jobs = [(r, p, s) for r in config.robots for p in config.policies for s in config.seeds]
     out.mkdir(parents=True, exist_ok=True)
-    _check_settings(out, {"split": config.split, "models": models})
+    _check_settings(out, {"split": config.split, "models": models, "demos": Path(demos).name,
+                          "demos_sha256": hashlib.sha256(Path(demos).read_bytes()).hexdigest()})
     todo = [j for j in jobs if not episode_path(out, j).exists()]
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="benchmark", unit="episode", disable=not progress)
-    _run_jobs(todo, models, workers, lambda job, row: _keep(out, job, row, bar))
+    run = _run_ray if executor == "ray" else _run_jobs
+    run(todo, models, demos, workers, lambda job, row: _keep(out, job, row, bar))
     bar.close()
     return [json.loads(episode_path(out, j).read_text()) for j in jobs]
 
@@ -138,15 +171,15 @@ def _keep(out: Path, job: Job, row: dict, bar: tqdm) -> None:
     bar.update(1)
 
 
-def _run_jobs(jobs: Iterable[Job], models: str, workers: int, done: Callable[[Job, dict], None]) -> None:
+def _run_jobs(jobs: Iterable[Job], models: str, demos: str, workers: int, done: Callable[[Job, dict], None]) -> None:
     """Run the episodes in `workers` processes (in this one for 1), handing each result to `done` as it comes."""
     jobs = list(jobs)
     if workers == 1 or len(jobs) <= 1:
-        _init_worker(models)
+        _init_worker(models, demos)
         for job in jobs:
             done(job, _episode(job))
         return
-    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(models,)) as pool:
+    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(models, demos)) as pool:
         running = {pool.submit(_episode, j): j for j in jobs[:workers * 2]}
         queued = jobs[workers * 2:]
         try:
@@ -161,3 +194,31 @@ def _run_jobs(jobs: Iterable[Job], models: str, workers: int, done: Callable[[Jo
             for f in running:
                 f.cancel()
             raise
+
+
+def _run_ray(jobs: Iterable[Job], models: str, demos: str, workers: int, done: Callable[[Job, dict], None]) -> None:
+    """Run the episodes as Ray tasks, at most `workers` at once, handing each result to `done` as it comes."""
+    try:  # lazily: Ray is an optional dependency (the 'ray' extra)
+        import ray
+    except ImportError as exc:
+        raise InvalidInputError("executor 'ray' needs Ray: pip install 'taskgrasp-skill[ray]'") from exc
+    jobs = list(jobs)
+    if not jobs:
+        return
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(num_cpus=1)(_ray_episode)
+        running = {remote.remote(models, demos, j): j for j in jobs[:workers]}
+        queued = jobs[workers:]
+        while running:
+            finished, _ = ray.wait(list(running), num_returns=1)
+            for ref in finished:
+                done(running.pop(ref), ray.get(ref))
+                if queued:
+                    job = queued.pop(0)
+                    running[remote.remote(models, demos, job)] = job
+    finally:
+        if started:
+            ray.shutdown()

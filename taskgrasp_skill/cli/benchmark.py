@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from taskgrasp_skill.cli.common import positive_int
 from taskgrasp_skill.parallel import available_cpus
@@ -13,7 +14,7 @@ from taskgrasp_skill.parallel import available_cpus
 def _benchmark(args: argparse.Namespace) -> int:
     from taskgrasp_skill.benchmark import BenchmarkConfig, machine_probe, run_benchmark, write_report
     from taskgrasp_skill.benchmark.protocol import QUICK_EPISODES
-    from taskgrasp_skill.benchmark.runner import PROBE_STEPS
+    from taskgrasp_skill.benchmark.runner import PROBE_STEPS, demos_file
     from taskgrasp_skill.hands import ROBOT_HAND_NAMES
     from taskgrasp_skill.model_files import default_models_dir
 
@@ -22,8 +23,11 @@ def _benchmark(args: argparse.Namespace) -> int:
     config = BenchmarkConfig(robots=robots, policies=tuple(args.policy), split=args.split, episodes=episodes)
     models = args.models or default_models_dir()
     probe_before = machine_probe(models)
-    rows = run_benchmark(args.out, config, models_dir=models, workers=args.workers, progress=not args.quiet)
-    run = {"workers": args.workers, "cores": available_cpus(), "probe_steps": PROBE_STEPS,
+    rows = run_benchmark(args.out, config, models_dir=models, workers=args.workers, progress=not args.quiet,
+                         executor=args.executor, demos=args.demos)
+    demos = Path(args.demos) if args.demos else demos_file(models, config.split)
+    run = {"workers": args.workers, "executor": args.executor, "cores": available_cpus(), "demos": demos.name,
+           "probe_steps": PROBE_STEPS,
            "probe_before": probe_before, "probe_after": machine_probe(models), "models": str(models)}
     path = write_report(args.out, rows, config, run)
     for robot in robots:
@@ -49,12 +53,46 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="test", choices=("dev", "test"),
                    help="dev: seeds for choosing settings; test: seeds for reporting only (default: test)")
     p.add_argument("--policy", nargs="+", default=["bn-rehearse"], metavar="NAME",
-                   help="grasp policies: bn-rehearse (the skill's default), bn (the check's choice, no rehearsal), "
-                        "random (a random reachable grasp), or module:callable (default: bn-rehearse)")
+                   help="grasp policies: bn-rehearse (the skill's default), bn (BN^R's choice, no rehearsal), "
+                        "random (a random reachable grasp), klr (the paper's KLR baseline in BN^R's place), "
+                        "oracle (every reachable grasp tried and judged for the true task: the ceiling), or "
+                        "module:callable (default: bn-rehearse)")
     p.add_argument("--out", required=True, metavar="DIR", help="the run's folder (a rerun resumes it)")
     p.add_argument("--models", default=None, help="models folder (default: the models shipped with the package)")
     p.add_argument("--workers", type=positive_int, default=available_cpus(),
-                   help="worker processes, each running whole episodes (default: the CPUs available)")
+                   help="worker processes (or Ray tasks at once), each running whole episodes (default: the CPUs "
+                        "available)")
+    p.add_argument("--executor", choices=("process", "ray"), default="process",
+                   help="process: a local pool; ray: Ray tasks (on a running cluster if ray.init was done, else a "
+                        "local one); the outcomes are the same (default: %(default)s)")
+    p.add_argument("--demos", default=None, metavar="FILE",
+                   help="the demonstrations file (default: the split's in the models folder: demos.json for dev, "
+                        "demos_test.json for test)")
     p.add_argument("--quick", action="store_true", help="a smoke run: 2 episodes per hand and policy")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_benchmark)
+
+    p = sub.add_parser("demos", help="draw the test split's demonstrations from a human database of unseen trials",
+                       description="Draws, from a human grasp database of trials past the training database's "
+                                   "(taskgrasp generate --hand human --first-trial 15000 --trials N), up to "
+                                   "--per-task demonstrations per task, evenly over the object classes that afford "
+                                   "it, labelled by the tutor's rules without noise, and writes them as a "
+                                   "demonstrations file (the shipped models' demos_test.json is made so).")
+    p.add_argument("--db", required=True, help="the human database folder")
+    p.add_argument("--out", required=True, metavar="FILE", help="the demonstrations file to write")
+    p.add_argument("--per-task", type=positive_int, default=60, help="demonstrations per task (default: 60)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the draw (default: 0)")
+    p.set_defaults(func=_demos)
+
+
+def _demos(args: argparse.Namespace) -> int:
+    from taskgrasp_skill.benchmark.demos import demonstration_counts, select_demonstrations, write_demonstrations
+    from taskgrasp_skill.io import check_output_file
+
+    check_output_file(args.out, "--out")
+    entries = select_demonstrations(args.db, per_task=args.per_task, seed=args.seed)
+    write_demonstrations(args.out, entries)
+    for task, by_class in demonstration_counts(entries).items():
+        print(f"{task}: {sum(by_class.values())} ({', '.join(f'{c} {n}' for c, n in sorted(by_class.items()))})")
+    print(f"{len(entries)} demonstrations written to {args.out}")
+    return 0

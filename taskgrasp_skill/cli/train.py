@@ -35,6 +35,11 @@ def _train(args: argparse.Namespace) -> int:
         settings["robot_all_grasps"] = tuple(args.robot_all_grasps)
     config = TrainConfig(**settings)  # every setting checked here, before anything is written
     manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, config=config)
+    robots = [h for h in hands if h != "human"]
+    if robots and not args.no_klr:
+        from taskgrasp_skill.train_klr import train_klr_models
+
+        manifest = train_klr_models(args.db, args.out, robots, seed=args.seed, progress=not args.quiet, config=config)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
         print(f"{hand}: {entry['n_train']} training grasps; selected features -> {picked}")
@@ -47,7 +52,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="learn every (hand, task) Bayesian network from a grasp database",
                        description="Algorithm VI.1 per hand and task: balanced set, soft discretisation, HITON "
                                    "feature selection, structure and parameter learning. Writes the networks, a "
-                                   "manifest and the held-out human demonstrations to OUT.")
+                                   "manifest and the held-out human demonstrations to OUT, and for each robot "
+                                   "hand and task the paper's KLR baseline (OUT/<hand>/klr/<task>.npz).")
     p.add_argument("--db", required=True, help="grasp database folder (from taskgrasp generate)")
     p.add_argument("--out", required=True, help="models folder to write")
     p.add_argument("--hand", nargs="+", default=["all"], choices=("human", "armar", "sdh", "all"),
@@ -70,5 +76,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="robot hands whose full networks (the skill's grasp choice) learn from all their stable "
                         "labelled grasps instead of the balanced per-task sets (default: armar; none given: "
                         "neither)")
+    p.add_argument("--no-klr", action="store_true",
+                   help="skip the robot hands' KLR baselines (the benchmark's klr policy), trained by default")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)

@@ -20,7 +20,7 @@ import pyarrow as pa
 from taskgrasp_skill.database import balanced_dataset, database_hands, load_table, table_features
 from taskgrasp_skill.database.schema import task_column
 from taskgrasp_skill.database.storage import table_metadata
-from taskgrasp_skill.envs.objects import OBJECT_CLASSES
+from taskgrasp_skill.baselines.task_klr import klr_matrix
 from taskgrasp_skill.exceptions import InvalidInputError, check_name
 from taskgrasp_skill.features import CONSTRAINT_FEATURES, TASKS
 from taskgrasp_skill.hands import HAND_NAMES
@@ -225,21 +225,6 @@ def stratified_split(y: np.ndarray, holdout: float, seed: int) -> tuple[np.ndarr
 def partial_features(selected: Sequence[str]) -> list[str]:
     """The selected features without the constraint (C) features: the partial observation."""
     return [f for f in selected if f not in CONSTRAINT_FEATURES]
-
-
-def klr_matrix(features: dict[str, np.ndarray], names: Sequence[str], rows: np.ndarray | None = None) -> np.ndarray:
-    """KLR's continuous inputs: the named features side by side, obcl one-hot, vectors flattened."""
-    cols = []
-    for name in names:
-        col = features[name] if rows is None else features[name][rows]
-        if name == "obcl":
-            cols.append((np.asarray(col)[:, None] == np.asarray(OBJECT_CLASSES)[None, :]).astype(float))
-        else:
-            col = np.asarray(col, dtype=float)
-            cols.append(col.reshape(len(col), -1))
-    if not cols:
-        raise InvalidInputError("KLR needs at least one feature")
-    return np.column_stack(cols)
 
 
 def run_jobs(jobs: Iterable[tuple[Callable, tuple]], workers: int, progress: bool, desc: str) -> list:

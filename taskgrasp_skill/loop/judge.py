@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from taskgrasp_skill.hands import HandSpec, get_hand
-from taskgrasp_skill.skill import Candidate, GraspChoice, Plan, observe_grasp
+from taskgrasp_skill.skill import Candidate, GraspChoice, ObservedGrasp, Plan, observe_grasp
 from taskgrasp_skill.trials import GraspRecord, volume_samples
 from taskgrasp_skill.tutor import Tutor
 
@@ -44,13 +44,21 @@ def judge_grasp(env: TaskGraspImitation, candidate: Candidate, plan: Plan) -> tu
         (whether the grasp affords the demonstrated task, why not: '' when it does).
     """
     hand = get_hand(env.robot_hand)
-    g = plan.grasp
-    seen = observe_grasp(env, hand, candidate, g.object_T_palm, volume_samples(candidate.instance))
+    seen = observe_grasp(env, hand, candidate, plan.grasp.object_T_palm, volume_samples(candidate.instance))
+    return judge_observed(hand, candidate, plan.grasp, seen, env.demo.task)
+
+
+def judge_observed(hand: HandSpec, candidate: Candidate, grasp: GraspChoice, seen: ObservedGrasp | None,
+                   task: str) -> tuple[bool, str]:
+    """Whether the robot's grasp as observed in a world (`observe_grasp`) affords `task` (tutor rules, no noise).
+
+    Returns:
+        (the verdict, why not: '' when it does).
+    """
     if seen is None:
         return False, "no contact"
-    rec = _record(hand, candidate, g, seen.contacts, seen.object_T_palm, seen.fingertips, seen.features)
+    rec = _record(hand, candidate, grasp, seen.contacts, seen.object_T_palm, seen.fingertips, seen.features)
     tutor = Tutor(noise=None)
-    task = env.demo.task
     ok = bool(tutor(rec)[task])
     return ok, "" if ok else f"the grasp does not afford {task} (tutor margin {tutor.margins(rec)[task]:.2f})"
 

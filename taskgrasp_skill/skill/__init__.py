@@ -11,7 +11,7 @@ from taskgrasp_skill.skill.config import (DECISIONS, HAND_PRESETS, LIFT_HELD, OB
 from taskgrasp_skill.skill.executor import PlanExecutor, finger_command, plan_waypoints
 from taskgrasp_skill.skill.facade import TaskGraspSkill
 from taskgrasp_skill.skill.ordering import selection_order
-from taskgrasp_skill.skill.policy import POLICIES, GraspPolicy, PolicyInput, resolve_policy
+from taskgrasp_skill.skill.policy import POLICIES, GraspPolicy, PolicyInput, PolicySkill, resolve_policy
 from taskgrasp_skill.skill.rehearsal import observe_grasp
 from taskgrasp_skill.skill.results import (GoalEstimate, GraspChoice, ObjectChoice, ObservedGrasp, Plan, Reach,
                                            Rehearsal, SimulatedGrasp, Waypoint)
@@ -22,4 +22,4 @@ __all__ = ["TaskGraspSkill", "SkillConfig", "HAND_PRESETS", "DECISIONS", "OBJECT
            "LIFT_HELD", "Candidate", "Demonstration", "SkillWorld", "RehearsalWorld", "GoalEstimate", "ObjectChoice",
            "GraspChoice", "Reach", "SimulatedGrasp", "ObservedGrasp", "Rehearsal", "Waypoint", "Plan", "PlanExecutor",
            "plan_waypoints", "finger_command", "selection_order", "observe_grasp", "TaskScorer", "TaskTarget",
-           "affords", "usable", "GraspPolicy", "PolicyInput", "POLICIES", "resolve_policy"]
+           "affords", "usable", "GraspPolicy", "PolicyInput", "PolicySkill", "POLICIES", "resolve_policy"]
