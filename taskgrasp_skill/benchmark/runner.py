@@ -28,11 +28,11 @@ from tqdm import tqdm
 from taskgrasp_skill.benchmark.policies import benchmark_policy
 from taskgrasp_skill.benchmark.protocol import BenchmarkConfig
 from taskgrasp_skill.envs.factory import make_imitation_env
-from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError
+from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
 from taskgrasp_skill.io import atomic_write_text, check_output_dir
 from taskgrasp_skill.loop import run_episode
-from taskgrasp_skill.exceptions import check_name
 from taskgrasp_skill.model_files import DEMOS, TEST_DEMOS, check_models_dir, default_models_dir, load_demos, read_demos
+from taskgrasp_skill.process_pool import die_with_parent, stop_pool
 from taskgrasp_skill.skill import TaskGraspSkill
 
 PROBE_STEPS = 200  # env steps at rest on a fixed scene: the machine's speed, timed in the same run
@@ -71,6 +71,12 @@ def _init_worker(models: str, demos: str) -> None:
     threadpool_limits(1)
     _WORKER.clear()
     _WORKER.update(models=models, demos=read_demos(demos), demos_path=demos, skills={})
+
+
+def _init_pool_worker(parent: int, models: str, demos: str) -> None:
+    """A pool worker: dies with the parent, leaves Ctrl-C to it, then loads as `_init_worker`."""
+    die_with_parent(parent)
+    _init_worker(models, demos)
 
 
 def _episode(job: Job) -> dict:
@@ -179,21 +185,22 @@ def _run_jobs(jobs: Iterable[Job], models: str, demos: str, workers: int, done: 
         for job in jobs:
             done(job, _episode(job))
         return
-    with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(models, demos)) as pool:
+    pool = ProcessPoolExecutor(workers, initializer=_init_pool_worker, initargs=(os.getpid(), models, demos))
+    try:
         running = {pool.submit(_episode, j): j for j in jobs[:workers * 2]}
         queued = jobs[workers * 2:]
-        try:
-            while running:
-                finished, _ = wait(running, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    done(running.pop(f), f.result())
-                    if queued:
-                        job = queued.pop(0)
-                        running[pool.submit(_episode, job)] = job
-        except BaseException:
-            for f in running:
-                f.cancel()
-            raise
+        while running:
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for f in finished:
+                done(running.pop(f), f.result())
+                if queued:
+                    job = queued.pop(0)
+                    running[pool.submit(_episode, job)] = job
+    except BaseException:  # Ctrl-C or a failed episode: the episodes in flight are dropped, not waited for
+        stop_pool(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _run_ray(jobs: Iterable[Job], models: str, demos: str, workers: int, done: Callable[[Job, dict], None]) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from taskgrasp_skill.cli.common import positive_int
@@ -23,8 +24,14 @@ def _benchmark(args: argparse.Namespace) -> int:
     config = BenchmarkConfig(robots=robots, policies=tuple(args.policy), split=args.split, episodes=episodes)
     models = args.models or default_models_dir()
     probe_before = machine_probe(models)
-    rows = run_benchmark(args.out, config, models_dir=models, workers=args.workers, progress=not args.quiet,
-                         executor=args.executor, demos=args.demos)
+    try:
+        rows = run_benchmark(args.out, config, models_dir=models, workers=args.workers, progress=not args.quiet,
+                             executor=args.executor, demos=args.demos)
+    except KeyboardInterrupt:
+        kept = len(list(Path(args.out, "episodes").glob("*/*/*.json")))
+        print(f"interrupted: stopped at once, {kept} finished episodes kept in {args.out}; to resume, rerun the "
+              f"same command", file=sys.stderr)
+        return 130  # the shell's code for a process ended by SIGINT
     demos = Path(args.demos) if args.demos else demos_file(models, config.split)
     run = {"workers": args.workers, "executor": args.executor, "cores": available_cpus(), "demos": demos.name,
            "probe_steps": PROBE_STEPS,

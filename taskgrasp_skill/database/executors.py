@@ -4,11 +4,9 @@ each `ChunkResult` as it finishes."""
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing as mp
 import os
 import pickle
-import signal
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
@@ -20,6 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from taskgrasp_skill.database.storage import write_chunk
 from taskgrasp_skill.exceptions import InvalidInputError, SimulationError, check_name
+from taskgrasp_skill.process_pool import die_with_parent, stop_pool
 from taskgrasp_skill.trials import GraspRecord, TrialConfig, TrialRunner
 
 __all__ = ["EXECUTORS", "ChunkJob", "ChunkResult", "run_chunk"]
@@ -82,33 +81,6 @@ def run_chunk(job: ChunkJob) -> ChunkResult:
     return ChunkResult(job.hand, job.first, job.last, counts, time.perf_counter() - t0)
 
 
-def _worker_init(parent: int) -> None:
-    """Pool worker start: die with the parent (a killed `generate` leaves no orphans writing chunks)."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG (Linux); elsewhere the pool's pipes end it
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-    # Ctrl-C reaches the whole process group: the parent stops the pool, a worker must not die on its own
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _stop(pool: ProcessPoolExecutor) -> None:
-    """Terminate the workers at once (a chunk in flight is never half-written); the pool then fails its futures."""
-    # cancelling the futures here too would race the pool's own thread, which fails them when a worker dies
-    if hasattr(pool, "terminate_workers"):  # Python 3.14+
-        pool.terminate_workers()
-        return
-    procs = list((getattr(pool, "_processes", None) or {}).values())  # before 3.14 the only handle on them
-    for proc in procs:
-        if proc.is_alive():
-            proc.terminate()
-    for proc in procs:
-        proc.join(timeout=5)
-
-
 def _run_process(jobs: list[ChunkJob], workers: int, done: Callable[[ChunkResult], None]) -> None:
     if workers == 1:  # no pool: same code path, no start-up cost
         for job in jobs:
@@ -122,7 +94,7 @@ def _run_process(jobs: list[ChunkJob], workers: int, done: Callable[[ChunkResult
                                     f"tutor or workers=1") from exc
     # spawn: a fresh interpreter per worker; forking a process that holds MuJoCo/GL state is unsafe.
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                               initializer=_worker_init, initargs=(os.getpid(),))
+                               initializer=die_with_parent, initargs=(os.getpid(),))
     try:
         pending = {pool.submit(run_chunk, job) for job in jobs}
         while pending:
@@ -132,7 +104,7 @@ def _run_process(jobs: list[ChunkJob], workers: int, done: Callable[[ChunkResult
     except BrokenProcessPool as exc:
         raise SimulationError(f"a worker process died ({exc}); rerun to resume from the chunks written") from exc
     except BaseException:  # Ctrl-C or a failed chunk: nothing queued may run after this
-        _stop(pool)
+        stop_pool(pool)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
