@@ -7,15 +7,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sklearn.metrics import roc_auc_score
 
 from taskgrasp_skill.baselines import KernelLogisticRegression
 from taskgrasp_skill.baselines.task_klr import TaskKLR, klr_matrix
 from taskgrasp_skill.benchmark import BenchmarkConfig, run_benchmark
 from taskgrasp_skill.benchmark.policies import KLRPolicy, benchmark_policy, oracle
+from taskgrasp_skill.database import balanced_dataset, load_table, table_features
 from taskgrasp_skill.database.generate import generate
 from taskgrasp_skill.exceptions import CorruptFileError, UnknownNameError
-from taskgrasp_skill.features import features_for
-from taskgrasp_skill.hands import get_hand
+from taskgrasp_skill.features import TASKS, features_for
+from taskgrasp_skill.hands import ROBOT_HAND_NAMES, get_hand
 from taskgrasp_skill.envs.factory import make_imitation_env
 from taskgrasp_skill.loop import run_episode
 from taskgrasp_skill.model_files import default_models_dir, load_demos
@@ -60,12 +62,21 @@ def test_train_fits_a_klr_per_robot_task_that_ranks_its_own_training_labels(tmp_
     klr = KLRPolicy(tmp_path / "m").classifier("sdh", "tool_use")
     assert klr.names == tuple(f.name for f in features_for(get_hand("sdh").dof))
     assert klr_path(tmp_path / "m", "sdh", "tool_use").is_file()
+    bal = balanced_dataset(load_table(db, "sdh", stable_only=True, labelled_only=True), "sdh", "tool_use", seed=0,
+                           shortfall="subsample")
+    feats = table_features(bal, "sdh", "tool_use")
+    scores = [klr.affords({n: feats[n][i] for n in klr.names}) for i in range(len(bal))]
+    assert roc_auc_score(feats["T"], scores) > 0.8  # the tutor's labels, ranked by sklearn's AUC
 
 
 @shipped
 def test_the_benchmark_knows_its_policies_and_refuses_others():
     assert isinstance(benchmark_policy("klr", default_models_dir()), KLRPolicy)
     assert benchmark_policy("oracle", default_models_dir()) is oracle
+    for hand in ROBOT_HAND_NAMES:  # the klr policy's classifiers ship with the models
+        for task in TASKS:
+            names = KLRPolicy(default_models_dir()).classifier(hand, task).names
+            assert names == tuple(f.name for f in features_for(get_hand(hand).dof))
     with pytest.raises(UnknownNameError, match="oracle"):
         benchmark_policy("greedy", default_models_dir())
 
