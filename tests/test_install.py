@@ -36,7 +36,9 @@ def test_wheel_holds_subpackages_and_no_generic_top_level(wheel):
     assert "envs" not in tops and "hands" not in tops and "tests" not in tops
     for must in ("taskgrasp_skill/envs/physics.py", "taskgrasp_skill/envs/objects/mug.py",
                  "taskgrasp_skill/hands/spec.py", "taskgrasp_skill/cli/__init__.py",
-                 "taskgrasp_skill/skill/facade.py", "taskgrasp_skill/loop/episode.py", "taskgrasp_skill/record/writer.py"):
+                 "taskgrasp_skill/skill/facade.py", "taskgrasp_skill/loop/episode.py", "taskgrasp_skill/record/writer.py",
+                 "taskgrasp_skill/models/manifest.json", "taskgrasp_skill/models/demos.json",  # the shipped models
+                 "taskgrasp_skill/models/demos_test.json", "taskgrasp_skill/models/armar/klr/pouring.npz"):
         assert must in names
 
 
