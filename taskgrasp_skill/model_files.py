@@ -28,6 +28,7 @@ from taskgrasp_skill.features import TASKS
 MANIFEST = "manifest.json"
 DEMOS = "demos.json"
 TEST_DEMOS = "demos_test.json"  # the benchmark's test demonstrations: human trials past the training database
+DEV_DEMOS = "demos_dev.json"  # the benchmark's dev demonstrations, drawn as the test ones from other trials
 
 
 @dataclass

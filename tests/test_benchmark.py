@@ -66,7 +66,8 @@ def test_a_run_reproduces_the_recorded_episodes_resumes_and_reports(tmp_path):
     assert not out.exists()  # refused before anything was made
     first = BenchmarkConfig(robots=("sdh",), policies=("bn-rehearse", "taskgrasp_skill.skill.policy:check_choice"),
                             split="dev", episodes=1)
-    rows = run_benchmark(out, first, progress=False)
+    held_out = default_models_dir() / "demos.json"  # the reference's demonstrations
+    rows = run_benchmark(out, first, progress=False, demos=held_out)
     recorded = json.loads(REFERENCE.read_text())["sdh"][0]
     mine = next(r for r in rows if r["policy"] == "bn-rehearse")
     for key in ("true_task", "inferred_task", "chosen_object", "grasp_probability", "lifted", "held", "success",
@@ -74,11 +75,14 @@ def test_a_run_reproduces_the_recorded_episodes_resumes_and_reports(tmp_path):
         assert mine[key] == recorded[key], key
     kept = episode_path(out, ("sdh", "bn-rehearse", 1000)).stat().st_mtime_ns
     rows = run_benchmark(out, BenchmarkConfig(robots=("sdh",), policies=first.policies, split="dev", episodes=2),
-                         progress=False)
+                         progress=False, demos=held_out)
     assert len(rows) == 4 and episode_path(out, ("sdh", "bn-rehearse", 1000)).stat().st_mtime_ns == kept
     assert {r["seed"] for r in rows} == {1000, 1001}
     with pytest.raises(InvalidInputError, match="split"):
         run_benchmark(out, BenchmarkConfig(robots=("sdh",), split="test", episodes=1), progress=False)
+    with pytest.raises(InvalidInputError, match="demos"):  # the dev split's own demonstrations, not the reference's
+        run_benchmark(out, BenchmarkConfig(robots=("sdh",), policies=first.policies, split="dev", episodes=2),
+                      progress=False)
     config = BenchmarkConfig(robots=("sdh",), policies=first.policies, split="dev", episodes=2)
     report = write_report(out, rows, config, {"workers": 1, "cores": 1, "probe_steps": 10, "probe_before": 1.0,
                                               "probe_after": 1.0})

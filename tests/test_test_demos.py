@@ -1,4 +1,4 @@
-"""The test split's demonstrations: human trials past the training database, drawn by the tutor's rules."""
+"""The benchmark's demonstrations: human trials past the training database, drawn by the tutor's rules."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 import pyarrow as pa
 import pytest
 
-from taskgrasp_skill.benchmark.demos import (FIRST_UNSEEN, demonstrates, demonstration_counts,
+from taskgrasp_skill.benchmark.demos import (DEMO_TRIALS, FIRST_UNSEEN, demonstrates, demonstration_counts,
                                              select_demonstrations, write_demonstrations)
 from taskgrasp_skill.database import load_table
 from taskgrasp_skill.database.generate import DEFAULT_TRIALS, generate
@@ -63,18 +63,21 @@ def test_demonstrations_show_their_task_by_the_rules_and_share_only_handover(uns
     assert select_demonstrations(unseen_db, per_task=6, tasks=tasks) == entries  # seeded
 
 
-def test_the_training_database_cannot_give_test_demonstrations(tmp_path):
+def test_the_training_database_and_the_other_split_cannot_give_demonstrations(unseen_db, tmp_path):
     generate(tmp_path / "seen", hands=["human"], trials=100, workers=1, progress=False)
     with pytest.raises(InvalidInputError, match="--first-trial 15000"):
         select_demonstrations(tmp_path / "seen")
+    with pytest.raises(InvalidInputError, match="--first-trial 30000"):
+        select_demonstrations(unseen_db, split="dev", tasks=("handover",))  # the test split's trials
+    assert DEMO_TRIALS["test"].stop == DEMO_TRIALS["dev"].start and DEMO_TRIALS["test"].start == FIRST_UNSEEN
 
 
-@pytest.mark.skipif(not (default_models_dir() / "demos_test.json").exists(), reason="no shipped test demonstrations")
-def test_the_shipped_test_demonstrations_are_unseen_and_cover_every_affording_class():
-    entries = json.loads((default_models_dir() / "demos_test.json").read_text())
-    dev = {e["grasp_id"] for e in json.loads((default_models_dir() / "demos.json").read_text())}
-    assert not dev & {e["grasp_id"] for e in entries}
-    assert all(int(e["grasp_id"].split("-")[1]) >= FIRST_UNSEEN for e in entries)
+@pytest.mark.parametrize("split", ["test", "dev"])
+def test_the_shipped_demonstrations_are_unseen_and_cover_every_affording_class(split):
+    entries = json.loads((default_models_dir() / f"demos_{split}.json").read_text())
+    held_out = {e["grasp_id"] for e in json.loads((default_models_dir() / "demos.json").read_text())}
+    assert not held_out & {e["grasp_id"] for e in entries}
+    assert all(int(e["grasp_id"].split("-")[1]) in DEMO_TRIALS[split] for e in entries)
     counts = demonstration_counts(entries)
     for task, classes in AFFORDING_CLASSES.items():
         assert sum(counts[task].values()) >= 50, task

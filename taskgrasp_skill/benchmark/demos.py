@@ -1,10 +1,12 @@
-"""The test split's demonstrations: human grasps from trials no model saw, labelled by the tutor's rules.
+"""The benchmark's demonstrations: human grasps from trials no model saw, labelled by the tutor's rules.
 
 The shipped `demos.json` holds grasps held out of the human database the networks were trained on; the
-skill's settings were chosen on episodes that drew from them, so they belong to the `dev` split. The
-`test` split draws from `demos_test.json`, made by `select_demonstrations` from a human database of trials
-*past* the default one (`taskgrasp generate --hand human --first-trial 15000`): no network was trained on
-them and no setting was chosen on them.
+skill's settings were chosen on episodes that drew from them, and they afford their task alone, so no mug
+is among their pouring grasps. The benchmark's splits draw instead from human trials *past* the default
+database, each split from its own range (`DEMO_TRIALS`): `test` from `demos_test.json` and `dev` from
+`demos_dev.json`, both made by `select_demonstrations` from a database of those trials (`taskgrasp generate
+--hand human --first-trial F`) with the same rule, so that what is chosen on `dev` meets the same kind of
+demonstrations as `test`, and no network was trained, and no setting chosen, on the test ones.
 
 A demonstration of a task is a stable grasp that the tutor's rules, without their label noise, mark for that
 task and for no other, except handover: by the rules' design handover shares grasps with every task (a mug
@@ -28,12 +30,16 @@ from taskgrasp_skill.database.storage import load_table
 from taskgrasp_skill.exceptions import InvalidInputError
 from taskgrasp_skill.features import TASKS
 from taskgrasp_skill.io import atomic_write_text
-from taskgrasp_skill.model_files import TEST_DEMOS, demo_entry  # noqa: F401 - TEST_DEMOS re-exported
+from taskgrasp_skill.exceptions import check_name
+from taskgrasp_skill.model_files import demo_entry
 from taskgrasp_skill.tutor import AFFORDING_CLASSES, DEFAULT_RULES, Tutor
 
 PER_TASK = 60  # demonstrations per task: at least 50 (the protocol's floor), a few more for even class shares
 SHARED = ("handover",)  # the task whose label a demonstration of another task may carry as well
 FIRST_UNSEEN = DEFAULT_TRIALS["human"]  # the first human trial past the default database's
+SPAN = 15_000  # human trials per split's range: as many as the training database, enough for every cell
+DEMO_TRIALS = {"test": range(FIRST_UNSEEN, FIRST_UNSEEN + SPAN),  # each split's human trials, disjoint
+               "dev": range(FIRST_UNSEEN + SPAN, FIRST_UNSEEN + 2 * SPAN)}
 
 
 def demonstrates(labels: dict[str, bool], task: str) -> bool:
@@ -53,20 +59,24 @@ def _even_draw(rows_by_class: dict[str, list[dict]], n: int, rng: np.random.Gene
     return out
 
 
-def select_demonstrations(db_dir: str | Path, per_task: int = PER_TASK, tasks: Sequence[str] = TASKS,
-                          seed: int = 0, first_trial: int = FIRST_UNSEEN) -> list[dict]:
-    """The demonstration entries (as `demos.json` holds them) drawn from the human database in `db_dir`.
+def select_demonstrations(db_dir: str | Path, split: str = "test", per_task: int = PER_TASK,
+                          tasks: Sequence[str] = TASKS, seed: int = 0) -> list[dict]:
+    """The demonstration entries (as `demos.json` holds them) of a split, drawn from the human database in `db_dir`.
 
     Raises:
-        InvalidInputError: the database holds a trial before `first_trial` (one a model may have seen), or a
-            task has no demonstration at all.
+        UnknownNameError: an unknown split.
+        InvalidInputError: the database holds a trial outside the split's range (`DEMO_TRIALS`: one a model
+            may have seen, or one of the other split), or a task has no demonstration at all.
     """
+    check_name("split", split, DEMO_TRIALS)
+    span = DEMO_TRIALS[split]
     table = load_table(db_dir, "human", stable_only=True)
     trials = np.asarray(table.column("trial").to_pylist(), dtype=int)
-    if len(trials) and trials.min() < first_trial:
-        raise InvalidInputError(f"{db_dir} holds human trial {int(trials.min())}, before {first_trial}: the "
-                                f"training database's trials cannot be test demonstrations (generate with "
-                                f"--first-trial {first_trial})")
+    outside = trials[(trials < span.start) | (trials >= span.stop)]
+    if len(outside):
+        raise InvalidInputError(f"{db_dir} holds human trial {int(outside[0])}, outside the {split} split's "
+                                f"trials {span.start}-{span.stop - 1} (generate with --first-trial {span.start} "
+                                f"--trials {len(span)})")
     exact = Tutor({t: DEFAULT_RULES[t] for t in tasks}, noise=None)
     rows = table.to_pylist()
     labels = [exact(row_to_record(r)) for r in rows]

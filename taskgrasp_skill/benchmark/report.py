@@ -49,6 +49,17 @@ def _rates_table(df: pd.DataFrame) -> list[str]:
     return lines
 
 
+def _summary_table(df: pd.DataFrame, robots: Sequence[str], policies: Sequence[str]) -> list[str]:
+    """Markdown rows: per hand and policy, goal inference and task success with intervals, and episode time."""
+    lines = ["| hand | policy | episodes | goal inference | task success | mean episode (s) |",
+             "|---|---|---:|---:|---:|---:|"]
+    for robot, policy in itertools.product(robots, policies):
+        g = df[(df["robot_hand"] == robot) & (df["policy"] == policy)]
+        lines.append(f"| {robot} | {policy} | {len(g)} | {_rate(int(g['goal_ok'].sum()), len(g))} | "
+                     f"{_rate(int(g['success'].sum()), len(g))} | {g['wall_seconds'].mean():.1f} |")
+    return lines
+
+
 def _losses_table(df: pd.DataFrame) -> list[str]:
     """Markdown rows: failed episodes counted by their first cause."""
     counts = df["loss"].value_counts()
@@ -140,7 +151,8 @@ def write_report(out_dir: str | Path, rows: Sequence[dict], config: BenchmarkCon
              f"({mean_episode / max(run['probe_before'], 1e-9):.1f} probes).", "",
              "Each rate is given as successes/episodes, share and its 95% Wilson interval; a failed episode is "
              "put down to the first cause that explains it, in the loop's order.", "",
-             "![Task success per hand and true task](success.png)", ""]
+             "![Task success per hand and true task](success.png)", "",
+             *_summary_table(df, config.robots, config.policies), ""]
     for robot in config.robots:
         for policy in config.policies:
             g = df[(df["robot_hand"] == robot) & (df["policy"] == policy)]

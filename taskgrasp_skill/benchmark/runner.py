@@ -6,9 +6,8 @@ episodes in flight and repeats none. The run's settings are kept in `OUT/setting
 another split, models folder or demonstrations is refused. An episode depends on its job alone (the skill
 is reseeded per episode), so the process and Ray executors, and any worker count, give the same outcomes.
 
-The demonstrations are the split's: `dev` draws from the models' `demos.json` (grasps held out of the human
-database the networks learnt from, on which the settings were chosen), `test` from `demos_test.json`
-(human trials past that database: see `benchmark.demos`).
+The demonstrations are the split's: `dev` draws from the models' `demos_dev.json` and `test` from
+`demos_test.json`, human trials past the training database drawn by one rule (see `benchmark.demos`).
 """
 
 from __future__ import annotations
@@ -26,19 +25,18 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from taskgrasp_skill.benchmark.policies import benchmark_policy
-from taskgrasp_skill.benchmark.protocol import BenchmarkConfig
+from taskgrasp_skill.benchmark.protocol import DEMO_FILES, BenchmarkConfig
 from taskgrasp_skill.envs.factory import make_imitation_env
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
 from taskgrasp_skill.io import atomic_write_text, check_output_dir
 from taskgrasp_skill.loop import run_episode
-from taskgrasp_skill.model_files import DEMOS, TEST_DEMOS, check_models_dir, default_models_dir, load_demos, read_demos
+from taskgrasp_skill.model_files import check_models_dir, default_models_dir, load_demos, read_demos
 from taskgrasp_skill.process_pool import die_with_parent, stop_pool
 from taskgrasp_skill.skill import TaskGraspSkill
 
 PROBE_STEPS = 200  # env steps at rest on a fixed scene: the machine's speed, timed in the same run
 PROBE_SEED = 1_000
 SETTINGS = "settings.json"
-SPLIT_DEMOS = {"dev": DEMOS, "test": TEST_DEMOS}  # each split's demonstrations, in the models folder
 EXECUTORS = ("process", "ray")
 Job = tuple[str, str, int]  # (robot hand, policy, seed)
 
@@ -61,8 +59,8 @@ _WORKER: dict = {}
 
 def demos_file(models_dir: str | Path, split: str) -> Path:
     """The demonstrations a split's episodes draw from, in a models folder."""
-    check_name("split", split, SPLIT_DEMOS)
-    return Path(models_dir) / SPLIT_DEMOS[split]
+    check_name("split", split, DEMO_FILES)
+    return Path(models_dir) / DEMO_FILES[split]
 
 
 def _init_worker(models: str, demos: str) -> None:
@@ -97,7 +95,7 @@ def _episode(job: Job) -> dict:
 
 def machine_probe(models: str | Path, steps: int = PROBE_STEPS) -> float:
     """Seconds for `steps` env steps with the arm held at rest on a fixed scene (the machine's speed now)."""
-    env = make_imitation_env("sdh", seed=PROBE_SEED, demos=load_demos(models))  # the dev demonstrations: a fixed scene
+    env = make_imitation_env("sdh", seed=PROBE_SEED, demos=load_demos(models))  # the shipped demonstrations: a fixed scene
     env.reset()
     action = np.concatenate([env.arm_q(), np.zeros(len(env.robot_finger_qadr))])
     t0 = time.perf_counter()

@@ -73,19 +73,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="process: a local pool; ray: Ray tasks (on a running cluster if ray.init was done, else a "
                         "local one); the outcomes are the same (default: %(default)s)")
     p.add_argument("--demos", default=None, metavar="FILE",
-                   help="the demonstrations file (default: the split's in the models folder: demos.json for dev, "
+                   help="the demonstrations file (default: the split's in the models folder: demos_dev.json for dev, "
                         "demos_test.json for test)")
     p.add_argument("--quick", action="store_true", help="a smoke run: 2 episodes per hand and policy")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_benchmark)
 
-    p = sub.add_parser("demos", help="draw the test split's demonstrations from a human database of unseen trials",
-                       description="Draws, from a human grasp database of trials past the training database's "
-                                   "(taskgrasp generate --hand human --first-trial 15000 --trials N), up to "
-                                   "--per-task demonstrations per task, evenly over the object classes that afford "
-                                   "it, labelled by the tutor's rules without noise, and writes them as a "
-                                   "demonstrations file (the shipped models' demos_test.json is made so).")
+    p = sub.add_parser("demos", help="draw a split's demonstrations from a human database of unseen trials",
+                       description="Draws, from a human grasp database of the split's trials past the training "
+                                   "database's (test: taskgrasp generate --hand human --first-trial 15000 --trials "
+                                   "15000; dev: --first-trial 30000), up to --per-task demonstrations per task, "
+                                   "evenly over the object classes that afford it, labelled by the tutor's rules "
+                                   "without noise, and writes them as a demonstrations file (the shipped models' "
+                                   "demos_test.json and demos_dev.json are made so).")
     p.add_argument("--db", required=True, help="the human database folder")
+    p.add_argument("--split", default="test", choices=("dev", "test"), help="whose trials (default: test)")
     p.add_argument("--out", required=True, metavar="FILE", help="the demonstrations file to write")
     p.add_argument("--per-task", type=positive_int, default=60, help="demonstrations per task (default: 60)")
     p.add_argument("--seed", type=int, default=0, help="seed of the draw (default: 0)")
@@ -97,7 +99,7 @@ def _demos(args: argparse.Namespace) -> int:
     from taskgrasp_skill.io import check_output_file
 
     check_output_file(args.out, "--out")
-    entries = select_demonstrations(args.db, per_task=args.per_task, seed=args.seed)
+    entries = select_demonstrations(args.db, split=args.split, per_task=args.per_task, seed=args.seed)
     write_demonstrations(args.out, entries)
     for task, by_class in demonstration_counts(entries).items():
         print(f"{task}: {sum(by_class.values())} ({', '.join(f'{c} {n}' for c, n in sorted(by_class.items()))})")
