@@ -1,9 +1,10 @@
 """Benchmark the benchmark: episodes per second with one worker, and with W on the process pool and on Ray.
 
-Runs the same dev episodes (the `bn` policy, shipped models) three times into fresh folders: one worker
-(the baseline), W worker processes, and W Ray tasks at once on a local Ray of W CPUs; prints each one's wall
-time and its speed-up over the baseline measured in this run, beside the target 0.8 W, and checks that the
-three runs' outcomes agree. The machine probe is timed before and after, so a run slowed by other work shows.
+Runs the same dev episodes (the `bn` policy, shipped models) four times into fresh folders: one worker
+(the baseline), W worker processes, W Ray tasks at once on a local Ray of W CPUs that the run starts, and
+the same on a Ray already running (as a user's cluster would be, its start not timed); prints each one's
+wall time and its speed-up over the baseline measured in this run, beside the target 0.8 W, and checks that
+the runs' outcomes agree. The machine probe is timed before and after, so a run slowed by other work shows.
 
     python scripts/bench_benchmark.py [--episodes 8] [--workers 2] [--robots sdh armar]
 """
@@ -15,6 +16,8 @@ import os
 import tempfile
 import time
 from pathlib import Path
+
+import ray
 
 import taskgrasp_skill  # noqa: F401  (headless GL default)
 from taskgrasp_skill.benchmark import BenchmarkConfig, run_benchmark
@@ -49,10 +52,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         base, rows = _timed(Path(tmp) / "one", config, 1, "process")
         print(f"{n} episodes, 1 worker: {base:.1f} s ({base / n:.2f} s an episode)  [baseline]")
-        for executor in ("process", "ray"):
-            wall, other = _timed(Path(tmp) / executor, config, args.workers, executor)
-            print(f"{n} episodes, {args.workers} workers, {executor}: {wall:.1f} s; speed-up {base / wall:.2f}x "
+        for executor, label in (("process", "process pool"), ("ray", "Ray, started by the run"),
+                                ("ray", "Ray, already running")):
+            if label == "Ray, already running":  # a user's cluster: ray.init done before, not timed
+                ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
+            wall, other = _timed(Path(tmp) / label.replace(" ", "_"), config, args.workers, executor)
+            print(f"{n} episodes, {args.workers} workers, {label}: {wall:.1f} s; speed-up {base / wall:.2f}x "
                   f"(target {0.8 * args.workers:.1f}x); outcomes {'equal' if _same(rows, other) else 'DIFFER'}")
+        ray.shutdown()
     print(f"machine probe: {probe_before:.2f} s before, {machine_probe(default_models_dir()):.2f} s after")
 
 

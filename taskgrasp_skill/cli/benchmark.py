@@ -35,7 +35,8 @@ def _benchmark(args: argparse.Namespace) -> int:
     demos = Path(args.demos) if args.demos else demos_file(models, config.split)
     run = {"workers": args.workers, "executor": args.executor, "cores": available_cpus(), "demos": demos.name,
            "probe_steps": PROBE_STEPS,
-           "probe_before": probe_before, "probe_after": machine_probe(models), "models": str(models)}
+           "probe_before": probe_before, "probe_after": machine_probe(models),
+           "models": str(models) if args.models else "the shipped models"}  # no machine path in a shipped report
     path = write_report(args.out, rows, config, run)
     for robot in robots:
         for policy in config.policies:
