@@ -100,17 +100,16 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_ctrl_c_stops_a_run_at_once_and_keeps_the_finished_episodes(tmp_path):
+def test_ctrl_c_stops_a_run_at_once_and_keeps_the_finished_episodes(tmp_path, taskgrasp_command):
     """Ctrl-C ends `taskgrasp benchmark` with 130 without waiting for the episodes in flight: none lands after."""
     import os
     import signal
     import subprocess
-    import sys
     import time
 
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "taskgrasp_skill", "benchmark", "--robot", "sdh", "--policy", "random", "--split",
-           "dev", "--episodes", "6", "--workers", "2", "--out", str(out), "--quiet"]
+    cmd = taskgrasp_command("benchmark", "--robot", "sdh", "--policy", "random", "--split", "dev", "--episodes", 6,
+                            "--workers", 2, "--out", out, "--quiet")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "MUJOCO_GL": "egl"}, start_new_session=True)  # Ctrl-C's group
     workers, deadline = set(), time.monotonic() + 120

@@ -262,11 +262,11 @@ def test_generate_cli_help_documents_the_options():
 
 
 @pytest.mark.parametrize("workers,trials", [(1, 75), (2, 100)])
-def test_ctrl_c_stops_at_once_keeps_the_chunks_and_resumes(reference, tmp_path, workers, trials):
+def test_ctrl_c_stops_at_once_keeps_the_chunks_and_resumes(reference, tmp_path, workers, trials, taskgrasp_command):
     _, ref_rows = reference
     out = tmp_path / "db"
-    cmd = [sys.executable, "-m", "taskgrasp_skill", "generate", "--hand", "sdh", "--trials", str(trials),
-           "--workers", str(workers), "--chunk-size", str(CHUNK), "--out", str(out), "--quiet"]
+    cmd = taskgrasp_command("generate", "--hand", "sdh", "--trials", trials, "--workers", workers, "--chunk-size",
+                            CHUNK, "--out", out, "--quiet")
     env = {**os.environ, "MUJOCO_GL": "egl"}
     # its own process group, so SIGINT reaches the workers too, as Ctrl-C in a terminal does
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
