@@ -21,3 +21,56 @@ _AS_IN_A_TERMINAL = ("import runpy, signal, sys; signal.signal(signal.SIGINT, si
 def taskgrasp_command():
     """`python -m taskgrasp_skill ARGS` as a terminal starts it, with Ctrl-C live however the suite was started."""
     return lambda *args: [sys.executable, "-c", _AS_IN_A_TERMINAL, *map(str, args)]
+
+
+def alive(pid: int) -> bool:
+    """Whether a process id is running (not gone, not a zombie)."""
+    try:
+        return open(f"/proc/{pid}/stat").read().split()[2] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def children(pid: int) -> list[str]:
+    """The pids of a process's children."""
+    try:
+        return open(f"/proc/{pid}/task/{pid}/children").read().split()
+    except FileNotFoundError:
+        return []
+
+
+@pytest.fixture
+def process_alive():
+    """Whether a process id is running (not gone, not a zombie)."""
+    return alive
+
+
+@pytest.fixture
+def ctrl_c_when():
+    """Run a command in its own process group, send the group SIGINT (Ctrl-C) once `ready()` holds; return
+    (exit code, stderr, the child pids seen while it ran)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    def run(cmd, ready, what: str, within: float, stop_within: float, **popen):
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True, **popen)  # SIGINT then reaches its workers too
+        seen: set[str] = set()
+        deadline = time.monotonic() + within
+        try:
+            while not ready():
+                seen.update(children(proc.pid))
+                assert proc.poll() is None, proc.communicate()[1]
+                assert time.monotonic() < deadline, f"{what} within {within:.0f} s"
+                time.sleep(0.02)
+            os.killpg(proc.pid, signal.SIGINT)
+            _, stderr = proc.communicate(timeout=stop_within)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+        return proc.returncode, stderr, seen
+
+    return run

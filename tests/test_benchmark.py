@@ -93,42 +93,20 @@ def test_a_run_reproduces_the_recorded_episodes_resumes_and_reports(tmp_path):
     assert (out / "success.png").stat().st_size > 10_000
 
 
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except FileNotFoundError:
-        return False
-
-
-def test_ctrl_c_stops_a_run_at_once_and_keeps_the_finished_episodes(tmp_path, taskgrasp_command):
+def test_ctrl_c_stops_a_run_at_once_and_keeps_the_finished_episodes(tmp_path, taskgrasp_command, ctrl_c_when,
+                                                                     process_alive):
     """Ctrl-C ends `taskgrasp benchmark` with 130 without waiting for the episodes in flight: none lands after."""
     import os
-    import signal
-    import subprocess
     import time
 
     out = tmp_path / "run"
     cmd = taskgrasp_command("benchmark", "--robot", "sdh", "--policy", "random", "--split", "dev", "--episodes", 6,
                             "--workers", 2, "--out", out, "--quiet")
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "MUJOCO_GL": "egl"}, start_new_session=True)  # Ctrl-C's group
-    workers, deadline = set(), time.monotonic() + 120
-    try:
-        while not list(out.glob("episodes/*/*/*.json")):
-            workers.update(Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
-                           if _alive(proc.pid) else ())
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, "no episode finished within 120 s"
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGINT)
-        _, stderr = proc.communicate(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 130, stderr
+    code, stderr, workers = ctrl_c_when(cmd, lambda: bool(list(out.glob("episodes/*/*/*.json"))),
+                                        "no episode finished", 120, 20, env={**os.environ, "MUJOCO_GL": "egl"})
+    assert code == 130, stderr
     kept = sorted(out.glob("episodes/*/*/*.json"))
     assert 1 <= len(kept) < 6 and f"{len(kept)} finished episodes kept" in stderr and "rerun the same command" in stderr
     time.sleep(3)  # an episode in flight that the interrupt did not stop would land now
     assert sorted(out.glob("episodes/*/*/*.json")) == kept
-    assert workers and not any(_alive(int(p)) for p in workers), "worker processes outlived the interrupted run"
+    assert workers and not any(process_alive(int(p)) for p in workers), "worker processes outlived the interrupted run"

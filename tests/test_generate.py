@@ -9,10 +9,10 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from conftest import alive, children  # the suite's process helpers
 from taskgrasp_skill.cli import main
 from taskgrasp_skill.database import (
     DatabaseBusyError,
@@ -49,20 +49,6 @@ def reference(tmp_path_factory):
     return out, _rows(load_table(out, "sdh", stable_only=False))
 
 
-def _children(pid):
-    try:
-        return Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-    except FileNotFoundError:
-        return []
-
-
-def _alive(pid):
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def test_kill_and_resume_with_two_workers_equals_one_worker(reference, tmp_path):
     ref_dir, ref_rows = reference
     out = tmp_path / "db"
@@ -74,7 +60,7 @@ def test_kill_and_resume_with_two_workers_equals_one_worker(reference, tmp_path)
     deadline = time.monotonic() + 60
     try:
         while not list_chunks(out / "sdh"):
-            workers.update(_children(proc.pid))
+            workers.update(children(proc.pid))
             assert proc.poll() is None, proc.stderr.read().decode()
             assert time.monotonic() < deadline, "no chunk written within 60 s"
             time.sleep(0.02)
@@ -86,9 +72,9 @@ def test_kill_and_resume_with_two_workers_equals_one_worker(reference, tmp_path)
     assert 1 <= len(done) < N // CHUNK, "the kill must land between the first chunk and the end"
     assert workers, "the pool's worker processes were not seen"
     deadline = time.monotonic() + 10
-    while any(_alive(int(p)) for p in workers) and time.monotonic() < deadline:
+    while any(alive(int(p)) for p in workers) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not any(_alive(int(p)) for p in workers), "worker processes outlived the killed generate"
+    assert not any(alive(int(p)) for p in workers), "worker processes outlived the killed generate"
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert f"{len(done)} already done, {N // CHUNK - len(done)} written" in result.stdout
@@ -262,30 +248,16 @@ def test_generate_cli_help_documents_the_options():
 
 
 @pytest.mark.parametrize("workers,trials", [(1, 75), (2, 100)])
-def test_ctrl_c_stops_at_once_keeps_the_chunks_and_resumes(reference, tmp_path, workers, trials, taskgrasp_command):
+def test_ctrl_c_stops_at_once_keeps_the_chunks_and_resumes(reference, tmp_path, workers, trials, taskgrasp_command,
+                                                           ctrl_c_when):
     _, ref_rows = reference
     out = tmp_path / "db"
     cmd = taskgrasp_command("generate", "--hand", "sdh", "--trials", trials, "--workers", workers, "--chunk-size",
                             CHUNK, "--out", out, "--quiet")
     env = {**os.environ, "MUJOCO_GL": "egl"}
-    # its own process group, so SIGINT reaches the workers too, as Ctrl-C in a terminal does
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path,
-                            start_new_session=True)
-    workers_seen: set[str] = set()
-    deadline = time.monotonic() + 60
-    try:
-        while not list_chunks(out / "sdh"):
-            workers_seen.update(_children(proc.pid))
-            assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, "no chunk written within 60 s"
-            time.sleep(0.02)
-        os.killpg(proc.pid, signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=5)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 130, stderr
+    code, stderr, workers_seen = ctrl_c_when(cmd, lambda: bool(list_chunks(out / "sdh")), "no chunk written",
+                                             60, 5, env=env, cwd=tmp_path)
+    assert code == 130, stderr
     assert "Traceback" not in stderr, stderr
     kept = list_chunks(out / "sdh")
     assert 1 <= len(kept) < trials // CHUNK, "the interrupt must land between the first chunk and the end"
@@ -293,7 +265,7 @@ def test_ctrl_c_stops_at_once_keeps_the_chunks_and_resumes(reference, tmp_path, 
     assert "interrupted: stopped at once" in stderr and "to resume, rerun the same command" in stderr
     time.sleep(2)  # a queued chunk the interrupt did not stop would land now
     assert list_chunks(out / "sdh") == kept
-    assert not any(_alive(int(p)) for p in workers_seen), "worker processes outlived the interrupted generate"
+    assert not any(alive(int(p)) for p in workers_seen), "worker processes outlived the interrupted generate"
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert f"{len(kept)} already done, {trials // CHUNK - len(kept)} written" in result.stdout
