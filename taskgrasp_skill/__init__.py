@@ -44,6 +44,7 @@ _PUBLIC = {
     "Demonstration": "taskgrasp_skill.skill", "Candidate": "taskgrasp_skill.skill",
     "SkillWorld": "taskgrasp_skill.skill", "RehearsalWorld": "taskgrasp_skill.skill",
     "GoalEstimate": "taskgrasp_skill.skill", "Plan": "taskgrasp_skill.skill",
+    "Experience": "taskgrasp_skill.skill", "episode_experience": "taskgrasp_skill.loop",
     "make_imitation_env": "taskgrasp_skill.envs", "SceneConfig": "taskgrasp_skill.envs",
     "run_episode": "taskgrasp_skill.loop", "EpisodeOutcome": "taskgrasp_skill.loop",
     "EpisodeObserver": "taskgrasp_skill.loop", "summarize": "taskgrasp_skill.loop",
@@ -53,10 +54,10 @@ __all__ = ["__version__", *_PUBLIC]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from taskgrasp_skill.envs import SceneConfig, make_imitation_env
-    from taskgrasp_skill.loop import EpisodeObserver, EpisodeOutcome, run_episode, summarize
+    from taskgrasp_skill.loop import EpisodeObserver, EpisodeOutcome, episode_experience, run_episode, summarize
     from taskgrasp_skill.record import EpisodeRecorder, RerunObserver
-    from taskgrasp_skill.skill import (Candidate, Demonstration, GoalEstimate, Plan, RehearsalWorld, SkillConfig,
-                                       SkillWorld, TaskGraspSkill)
+    from taskgrasp_skill.skill import (Candidate, Demonstration, Experience, GoalEstimate, Plan, RehearsalWorld,
+                                       SkillConfig, SkillWorld, TaskGraspSkill)
 
 
 def __getattr__(name: str) -> object:

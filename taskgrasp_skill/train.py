@@ -43,6 +43,7 @@ from taskgrasp_skill.features import EXTRA_FEATURE_NAMES, EXTRA_FEATURES, TASKS
 from taskgrasp_skill.hands import HAND_NAMES, ROBOT_HAND_NAMES
 from taskgrasp_skill.io import atomic_write_text, check_output_dir, check_output_file
 from taskgrasp_skill.model_files import DEMOS, MANIFEST, HandModels, demo_entry
+from taskgrasp_skill.practice.experience import experience_features, experience_targets, load_experience
 from taskgrasp_skill.selection import select_features
 from taskgrasp_skill.validation import check_share
 
@@ -141,6 +142,8 @@ class TrainConfig:
             changes}; names not among the hand's extra features are ignored (`label_states`).
         robot_all_grasps: the robot hands whose full networks learn from all their stable labelled grasps; the
             others' and every `select` network learn from the balanced per-task sets.
+        experience_weight: how many database grasps one grasp of the robot's practice counts as, in the full
+            networks' counts (`train_models(experience=)`). Positive.
 
     Raises:
         InvalidInputError: a share or count outside its range, or names not given as a sequence or mapping.
@@ -170,6 +173,8 @@ class TrainConfig:
         default_factory=lambda: {"sdh": ("hcoc",), "armar": ("hcoc", "wreach", "oaxis")})
     # a rare task's own-class negatives, too few in its balanced set (docs/results.md, "Every grasp")
     robot_all_grasps: Sequence[str] = ("armar",)
+    # one executed grasp is one more sample of the same task variable, until measured otherwise
+    experience_weight: float = 1.0
 
     def __post_init__(self) -> None:
         extras = extra_features_by_hand(self.robot_extra_features)
@@ -181,6 +186,9 @@ class TrainConfig:
                    "holdout_fraction": check_share(self.holdout_fraction, "holdout_fraction"),
                    "max_demos_per_task": _count(self.max_demos_per_task, "max_demos_per_task"),
                    "min_clear_demos": _count(self.min_clear_demos, "min_clear_demos")}
+        w = self.experience_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w <= 0:
+            raise InvalidInputError(f"experience_weight must be a positive number; got {w!r}")
         if not 0.0 < checked["holdout_fraction"] < 1.0:
             raise InvalidInputError(f"holdout_fraction must be in (0, 1); got {self.holdout_fraction!r}")
         for name, value in checked.items():
@@ -207,7 +215,7 @@ class TrainConfig:
                "robot_label_states": {h: list(self.label_states(h)) for h in sorted(self.robot_label_states)},
                "robot_all_grasps": list(self.robot_all_grasps)}
         defaults = {f.name: f.default for f in fields(self)}
-        for name in ("max_demos_per_task", "min_clear_demos"):
+        for name in ("max_demos_per_task", "min_clear_demos", "experience_weight"):
             if getattr(self, name) != defaults[name]:
                 out[name] = getattr(self, name)
         return out
@@ -323,7 +331,7 @@ def _exact_tutor(db_dir: str | Path, hand: str, tasks: Sequence[str]):
 
 def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] = HAND_NAMES,
                  tasks: Sequence[str] = TASKS, seed: int = 0, progress: bool = True,
-                 config: TrainConfig = TrainConfig()) -> dict:
+                 config: TrainConfig = TrainConfig(), experience: str | Path | None = None) -> dict:
     """Train every (hand, task) network from the database and write them with a manifest.
 
     Training into a folder that holds other hands' models keeps them and their manifest entries.
@@ -336,6 +344,9 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
         seed: the seed of the held-out split, the balanced sets, the discretisers and the feature selection.
         progress: show a progress bar.
         config: the training settings (`TrainConfig`), recorded in the manifest.
+        experience: a practice folder (`taskgrasp practice`): each robot hand's full networks, once learnt from
+            the database, also learn the parameters from its executed grasps (`TaskNetwork.partial_fit`, each
+            grasp weighted `config.experience_weight`), as `TaskGraspSkill.learn` would one by one.
 
     Returns:
         The manifest written to `out_dir`/manifest.json: the settings, and per hand its sizes, the selected
@@ -356,6 +367,7 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
     for h in hands:
         check_name("hand", h, HAND_NAMES)
     out_dir = _check_models_dir(out_dir, hands, tasks)
+    practice = {h: load_experience(experience, h) for h in hands if h in ROBOT_HAND_NAMES} if experience else {}
     settings = config.manifest_settings(seed, library_versions())
     manifest: dict = {**settings, "hands": _kept_hands(out_dir, hands)}
     bar = tqdm(total=len(hands) * len(tasks), desc="train", unit="net", disable=not progress)
@@ -372,19 +384,8 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
         # every grasp's features, derived once for all tasks (only the label differs; robot_all_grasps)
         all_feats = table_features(train_table, hand, extra=bool(extra)) if every else None
         for task in tasks:
-            bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample",
-                                   same_class_negatives=0.0 if hand == "human" else config.robot_same_class_negatives)
-            feats = table_features(bal, hand, task, extra=bool(extra))
-            selected = select_task_features(feats, hand, seed=seed)
-            models.networks[task] = train_task_network(feats, hand, selected, seed=seed)
-            full_table, full_feats = bal, feats
-            if all_feats is not None:  # every grasp, not the balanced set (robot_all_grasps)
-                full_table, full_feats = train_table, all_feats | {"T": task_labels(train_table, task)}
-            full.networks[task] = train_task_network(full_feats, hand, None, seed=seed, extra=extra,
-                                                     label_states=config.label_states(hand))
-            entry["tasks"][task] = {"n": int(len(bal)), "n_full": int(len(full_table)), "selected": selected,
-                                    "arcs": [list(a) for a in models.networks[task].arcs],
-                                    "full_arcs": [list(a) for a in full.networks[task].arcs]}
+            models.networks[task], full.networks[task], entry["tasks"][task] = _train_task(
+                train_table, all_feats, hand, task, seed, config, practice.get(hand))
             bar.update()
         models.save(out_dir / hand / "select")
         full.save(out_dir / hand / "full")
@@ -395,10 +396,39 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
         entry["extra_features"] = list(extra)
         entry["label_states"] = list(config.label_states(hand))
         entry["full_data"] = "all" if every else "balanced"
+        if hand in practice:
+            entry["experience"] = {"grasps": practice[hand].num_rows, "weight": config.experience_weight}
         manifest["hands"][hand] = entry | {"settings": settings}
     bar.close()
     atomic_write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1))
     return manifest
+
+
+def _train_task(train_table: pa.Table, all_feats: dict | None, hand: str, task: str, seed: int, config: TrainConfig,
+                practice: pa.Table | None) -> tuple[TaskNetwork, TaskNetwork, dict]:
+    """One (hand, task): its select and full networks (the full one also learnt from practice) and manifest entry."""
+    extra = config.extra_features(hand)
+    bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample",
+                           same_class_negatives=0.0 if hand == "human" else config.robot_same_class_negatives)
+    feats = table_features(bal, hand, task, extra=bool(extra))
+    selected = select_task_features(feats, hand, seed=seed)
+    select = train_task_network(feats, hand, selected, seed=seed)
+    full_table, full_feats = bal, feats
+    if all_feats is not None:  # every grasp, not the balanced set (robot_all_grasps)
+        full_table, full_feats = train_table, all_feats | {"T": task_labels(train_table, task)}
+    full = train_task_network(full_feats, hand, None, seed=seed, extra=extra, label_states=config.label_states(hand))
+    if practice is not None and practice.num_rows:
+        _learn_practice(full, practice, hand, task, config.experience_weight)
+    entry = {"n": int(len(bal)), "n_full": int(len(full_table)), "selected": selected,
+             "arcs": [list(a) for a in select.arcs], "full_arcs": [list(a) for a in full.arcs]}
+    return select, full, entry
+
+
+def _learn_practice(net: TaskNetwork, table: pa.Table, hand: str, task: str, weight: float) -> None:
+    """Add a hand's practice to a full network's counts: perceived features, T = held and afforded the task."""
+    feats = experience_features(table, hand)
+    rows = {name: feats[name] for name in net.variables_ if name != net.target}
+    net.partial_fit(rows | {net.target: experience_targets(table, task)}, sample_weight=np.full(table.num_rows, weight))
 
 
 def _check_models_dir(out_dir: str | Path, hands: Sequence[str], tasks: Sequence[str]) -> Path:

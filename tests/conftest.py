@@ -74,3 +74,34 @@ def ctrl_c_when():
         return proc.returncode, stderr, seen
 
     return run
+
+
+@pytest.fixture
+def kill_when():
+    """Run a command, SIGKILL it once `ready()` holds, and wait until the workers it had started are gone too;
+    return their pids (a killed job must leave no orphans writing files)."""
+    import signal
+    import subprocess
+    import time
+
+    def run(cmd, ready, what: str, within: float, **popen) -> set[str]:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, **popen)
+        workers: set[str] = set()
+        deadline = time.monotonic() + within
+        try:
+            while not ready():
+                workers.update(children(proc.pid))
+                assert proc.poll() is None, proc.stderr.read().decode()
+                assert time.monotonic() < deadline, f"{what} within {within:.0f} s"
+                time.sleep(0.02)
+        finally:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+            proc.stderr.close()
+        deadline = time.monotonic() + 10
+        while any(alive(int(p)) for p in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(alive(int(p)) for p in workers), "worker processes outlived the killed job"
+        return workers
+
+    return run

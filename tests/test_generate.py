@@ -5,14 +5,13 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
 
 import pytest
 
-from conftest import alive, children  # the suite's process helpers
+from conftest import alive  # the suite's process helpers
 from taskgrasp_skill.cli import main
 from taskgrasp_skill.database import (
     DatabaseBusyError,
@@ -49,32 +48,16 @@ def reference(tmp_path_factory):
     return out, _rows(load_table(out, "sdh", stable_only=False))
 
 
-def test_kill_and_resume_with_two_workers_equals_one_worker(reference, tmp_path):
+def test_kill_and_resume_with_two_workers_equals_one_worker(reference, tmp_path, kill_when):
     ref_dir, ref_rows = reference
     out = tmp_path / "db"
     cmd = [sys.executable, "-m", "taskgrasp_skill", "generate", "--hand", "sdh", "--trials", str(N),
            "--workers", "2", "--chunk-size", str(CHUNK), "--out", str(out), "--quiet"]
     env = {**os.environ, "MUJOCO_GL": "egl"}
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=tmp_path)
-    workers: set[str] = set()
-    deadline = time.monotonic() + 60
-    try:
-        while not list_chunks(out / "sdh"):
-            workers.update(children(proc.pid))
-            assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < deadline, "no chunk written within 60 s"
-            time.sleep(0.02)
-    finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        proc.stderr.close()
+    workers = kill_when(cmd, lambda: list_chunks(out / "sdh"), "a chunk written", 60, env=env, cwd=tmp_path)
     done = list_chunks(out / "sdh")
     assert 1 <= len(done) < N // CHUNK, "the kill must land between the first chunk and the end"
     assert workers, "the pool's worker processes were not seen"
-    deadline = time.monotonic() + 10
-    while any(alive(int(p)) for p in workers) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not any(alive(int(p)) for p in workers), "worker processes outlived the killed generate"
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert f"{len(done)} already done, {N // CHUNK - len(done)} written" in result.stdout

@@ -1,6 +1,6 @@
 """The benchmark's protocol: sealed seed ranges, the settings of a run, and the rates it reports.
 
-Two seed ranges: `dev`, on which settings are chosen (every range the skill's settings were chosen on so
+Two seed ranges (and a third, `PRACTICE_SEEDS`, for the robot's practice, which neither split meets): `dev`, on which settings are chosen (every range the skill's settings were chosen on so
 far lies in it), and `test`, for reporting only, each with its own demonstrations (`DEMO_FILES`, made by
 `benchmark.demos` from disjoint ranges of unseen human trials). A run takes the first N seeds of its split, and each
 seed fixes the table, the object instances and the demonstration drawn, so every policy and hand of a
@@ -20,6 +20,7 @@ from taskgrasp_skill.loop.outcome import rate_interval
 from taskgrasp_skill.model_files import DEV_DEMOS, TEST_DEMOS
 
 SPLITS = {"dev": range(1_000, 100_000), "test": range(100_000, 200_000)}
+PRACTICE_SEEDS = range(200_000, 300_000)  # the robot's own practice (`taskgrasp practice`): no split's seed
 DEMO_FILES = {"dev": DEV_DEMOS, "test": TEST_DEMOS}  # each split's demonstrations file, in the models folder
 QUICK_EPISODES = 2  # episodes per hand and policy of a --quick run (a smoke test of the whole pipeline)
 LOSS_CAUSES = (  # why an episode failed, the first that applies, in the loop's order

@@ -14,30 +14,25 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
-from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from taskgrasp_skill.benchmark.policies import benchmark_policy
 from taskgrasp_skill.benchmark.protocol import DEMO_FILES, BenchmarkConfig
 from taskgrasp_skill.envs.factory import make_imitation_env
+from taskgrasp_skill.episode_jobs import EXECUTORS, run_jobs, worker_state
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
 from taskgrasp_skill.io import atomic_write_text, check_output_dir
 from taskgrasp_skill.loop import run_episode
 from taskgrasp_skill.model_files import check_models_dir, default_models_dir, load_demos, read_demos
-from taskgrasp_skill.process_pool import die_with_parent, stop_pool
 from taskgrasp_skill.skill import TaskGraspSkill
 
 PROBE_STEPS = 200  # env steps at rest on a fixed scene: the machine's speed, timed in the same run
 PROBE_SEED = 1_000
 SETTINGS = "settings.json"
-EXECUTORS = ("process", "ray")
 Job = tuple[str, str, int]  # (robot hand, policy, seed)
 
 
@@ -54,39 +49,23 @@ def episode_path(out: Path, job: Job) -> Path:
     return out / "episodes" / robot / policy_slug(policy) / f"{seed}.json"
 
 
-_WORKER: dict = {}
-
-
 def demos_file(models_dir: str | Path, split: str) -> Path:
     """The demonstrations a split's episodes draw from, in a models folder."""
     check_name("split", split, DEMO_FILES)
     return Path(models_dir) / DEMO_FILES[split]
 
 
-def _init_worker(models: str, demos: str) -> None:
-    """One BLAS thread per worker (the workers share the cores), and the demonstrations loaded once."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    threadpool_limits(1)
-    _WORKER.clear()
-    _WORKER.update(models=models, demos=read_demos(demos), demos_path=demos, skills={})
-
-
-def _init_pool_worker(parent: int, models: str, demos: str) -> None:
-    """A pool worker: dies with the parent, leaves Ctrl-C to it, then loads as `_init_worker`."""
-    die_with_parent(parent)
-    _init_worker(models, demos)
-
-
 def _episode(job: Job) -> dict:
     """One episode in a worker: its outcome as plain data, with the policy, the seed and the wall time."""
     robot, policy, seed = job
-    skills = _WORKER["skills"]
+    state = worker_state()
+    skills = state["skills"]
     if (robot, policy) not in skills:
-        skills[robot, policy] = TaskGraspSkill(robot, models_dir=_WORKER["models"],
-                                               policy=benchmark_policy(policy, _WORKER["models"]))
+        skills[robot, policy] = TaskGraspSkill(robot, models_dir=state["models"],
+                                               policy=benchmark_policy(policy, state["models"]))
     skill = skills[robot, policy]
     t0 = time.perf_counter()
-    env = make_imitation_env(robot, seed=seed, demos=_WORKER["demos"])
+    env = make_imitation_env(robot, seed=seed, demos=state["demos"])
     skill.seed(seed)  # the plan depends on the seed alone, not on which worker ran what before
     out = run_episode(env, skill, seed).to_dict()
     env.close()
@@ -104,13 +83,6 @@ def machine_probe(models: str | Path, steps: int = PROBE_STEPS) -> float:
     seconds = time.perf_counter() - t0
     env.close()
     return seconds
-
-
-def _ray_episode(models: str, demos: str, job: Job) -> dict:
-    """One episode as a Ray task: the worker process's models and demonstrations loaded on its first task."""
-    if _WORKER.get("models") != models or _WORKER.get("demos_path") != demos:
-        _init_worker(models, demos)
-    return _episode(job)
 
 
 def _check_settings(out: Path, settings: dict) -> None:
@@ -160,8 +132,7 @@ def run_benchmark(out_dir: str | Path, config: BenchmarkConfig, models_dir: str 
                           "demos_sha256": hashlib.sha256(Path(demos).read_bytes()).hexdigest()})
     todo = [j for j in jobs if not episode_path(out, j).exists()]
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="benchmark", unit="episode", disable=not progress)
-    run = _run_ray if executor == "ray" else _run_jobs
-    run(todo, models, demos, workers, lambda job, row: _keep(out, job, row, bar))
+    run_jobs(todo, models, demos, workers, lambda job, row: _keep(out, job, row, bar), _episode, executor)
     bar.close()
     return [json.loads(episode_path(out, j).read_text()) for j in jobs]
 
@@ -173,57 +144,3 @@ def _keep(out: Path, job: Job, row: dict, bar: tqdm) -> None:
     atomic_write_text(path, json.dumps(row))
     bar.set_postfix_str(f"{job[0]} {job[1]} seed {job[2]}", refresh=False)
     bar.update(1)
-
-
-def _run_jobs(jobs: Iterable[Job], models: str, demos: str, workers: int, done: Callable[[Job, dict], None]) -> None:
-    """Run the episodes in `workers` processes (in this one for 1), handing each result to `done` as it comes."""
-    jobs = list(jobs)
-    if workers == 1 or len(jobs) <= 1:
-        _init_worker(models, demos)
-        for job in jobs:
-            done(job, _episode(job))
-        return
-    pool = ProcessPoolExecutor(workers, initializer=_init_pool_worker, initargs=(os.getpid(), models, demos))
-    try:
-        running = {pool.submit(_episode, j): j for j in jobs[:workers * 2]}
-        queued = jobs[workers * 2:]
-        while running:
-            finished, _ = wait(running, return_when=FIRST_COMPLETED)
-            for f in finished:
-                done(running.pop(f), f.result())
-                if queued:
-                    job = queued.pop(0)
-                    running[pool.submit(_episode, job)] = job
-    except BaseException:  # Ctrl-C or a failed episode: the episodes in flight are dropped, not waited for
-        stop_pool(pool)
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _run_ray(jobs: Iterable[Job], models: str, demos: str, workers: int, done: Callable[[Job, dict], None]) -> None:
-    """Run the episodes as Ray tasks, at most `workers` at once, handing each result to `done` as it comes."""
-    try:  # lazily: Ray is an optional dependency (the 'ray' extra)
-        import ray
-    except ImportError as exc:
-        raise InvalidInputError("executor 'ray' needs Ray: pip install 'taskgrasp-skill[ray]'") from exc
-    jobs = list(jobs)
-    if not jobs:
-        return
-    started = not ray.is_initialized()
-    if started:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    try:
-        remote = ray.remote(num_cpus=1)(_ray_episode)
-        running = {remote.remote(models, demos, j): j for j in jobs[:workers]}
-        queued = jobs[workers:]
-        while running:
-            finished, _ = ray.wait(list(running), num_returns=1)
-            for ref in finished:
-                done(running.pop(ref), ray.get(ref))
-                if queued:
-                    job = queued.pop(0)
-                    running[remote.remote(models, demos, job)] = job
-    finally:
-        if started:
-            ray.shutdown()

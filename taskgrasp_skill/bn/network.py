@@ -24,6 +24,7 @@ from sklearn.utils import check_random_state, get_tags
 
 from taskgrasp_skill.bn.batch import BatchPosterior, evidence_probabilities
 from taskgrasp_skill.bn.columns import continuous_rows, count_rows, discrete_codes, table_columns
+from taskgrasp_skill.bn.counts import count_families, cpts_from_counts, set_cpts
 from taskgrasp_skill.bn.evidence import likelihood_from_log_density
 from taskgrasp_skill.bn.infer import Inference
 from taskgrasp_skill.bn.learn import learn_bn
@@ -146,10 +147,52 @@ class TaskNetwork(NetworkFiles, BaseEstimator):
         self.variables_ = spec
         self.discretizers_ = discretizers
         self.cardinalities_ = dict(zip(spec, cards))
+        self.counts_ = count_families(self.bn_, codes, list(spec))
         target = spec[self.target]
         self.classes_ = target.states if target.kind == "discrete" else tuple(range(self.cardinalities_[self.target]))
         self._reset_caches()
         return self
+
+    def partial_fit(self, table: object, y: None = None, sample_weight: object = None) -> "TaskNetwork":
+        """Learn the parameters from more rows: their (weighted) counts join the Dirichlet counts, the structure
+        and discretisers stay. The CPTs are then those of estimating from the training rows and these at once.
+
+        Rows are coded as training rows are (argmax memberships of the fitted discretisers); every variable,
+        the target too, must be given in every row. `sample_weight`: one non-negative weight per row (a row of
+        weight w counts as w rows).
+
+        Raises:
+            NotFittedError: not fitted yet.
+            InvalidInputError: a column or value missing, or the network has no counts (saved without them).
+            DimensionError: a column's rows or the weights do not match.
+        """
+        self._check_fitted()
+        if getattr(self, "counts_", None) is None:
+            raise InvalidInputError("this network was saved without its counts; retrain it to learn from more rows")
+        codes = self._hard_codes(table_columns(table, self.variables_))
+        added = count_families(self.bn_, codes, list(self.variables_), None if sample_weight is None else
+                               np.asarray(sample_weight, dtype=float).reshape(-1))
+        self.counts_ = {n: self.counts_[n] + added[n] for n in self.counts_}
+        set_cpts(self.bn_, cpts_from_counts(self.bn_, self.counts_, self.prior, self.ess))
+        self._reset_caches()
+        return self
+
+    def _hard_codes(self, columns: Mapping[str, object]) -> np.ndarray:
+        """(N, V) training states of complete rows: class indices, and the fitted discretisers' argmax states."""
+        lacking = [n for n in self.variables_ if n not in columns or columns[n] is None]
+        if lacking:
+            raise InvalidInputError(f"the rows lack columns {lacking}")
+        codes = np.zeros((count_rows(columns), len(self.variables_)), dtype=np.int64)
+        for j, (name, var) in enumerate(self.variables_.items()):
+            if var.kind == "discrete":
+                c, missing = discrete_codes(var, columns[name])
+            else:
+                x, missing = continuous_rows(var, columns[name])
+                c = np.argmax(self.discretizers_[name].transform(x), axis=1)
+            if missing.any():
+                raise InvalidInputError(f"column {name!r} has missing values; every row must be complete")
+            codes[:, j] = c
+        return codes
 
     def _target_codes(self, spec: Mapping[str, Variable], columns: Mapping[str, object]) -> np.ndarray:
         """The target's training states, for discretisers fitted against it (the target must be discrete)."""

@@ -5,8 +5,11 @@ Files written by `save(directory)`:
   cpts.npz           the same CPTs in float64, keyed by variable, axes in pyAgrum's order
                      (pyAgrum 3.3.1's BIF reader parses numbers in single precision, ~1e-8 off),
   discretizers.npz   every discretiser's fitted arrays, keyed '<variable>.<attribute>',
+  counts.npz         the Dirichlet counts behind the CPTs, same keys and axes (`TaskNetwork.partial_fit`
+                     adds to them); absent in networks saved before counts were kept, which load
+                     without them,
   network.json       the variable spec, constructor parameters, each discretiser's class name,
-                     parameters and fitted scalars, and the SHA-256 of the three files above.
+                     parameters and fitted scalars, and the SHA-256 of the files above.
 Each file is written to a temporary name and moved into place; network.json goes last, so a
 reader never pairs files from two different saves without noticing.
 """
@@ -32,6 +35,7 @@ _FORMAT = "taskgrasp-skill/TaskNetwork"
 _VERSION = 1
 _FILES = ("network.bif", "cpts.npz", "discretizers.npz", "network.json")
 _DATA_FILES = _FILES[:-1]  # checksummed in network.json
+_COUNTS = "counts.npz"  # optional: checksummed in network.json when written
 
 
 def _sha256(path: str) -> str:
@@ -54,9 +58,15 @@ def _atomic(path: str, write: Callable[[str], None]) -> None:
             os.remove(tmp)
 
 
+def _read_counts(directory: str) -> dict[str, np.ndarray]:
+    """The Dirichlet counts saved beside the CPTs (their checksum already verified)."""
+    with np.load(os.path.join(directory, _COUNTS), allow_pickle=False) as npz:
+        return {k: npz[k].astype(np.float64) for k in npz.files}
+
+
 class NetworkFiles:
     """`save` and `load` of a TaskNetwork, mixed into it: they read and set its fitted attributes (`bn_`,
-    `variables_`, `discretizers_`, `cardinalities_`, `classes_`) and call its `_check_fitted`, `_spec` and
+    `variables_`, `discretizers_`, `cardinalities_`, `classes_`, `counts_`) and call its `_check_fitted`, `_spec` and
     `_reset_caches`; `load` builds the network with `cls(variables, target, **params)`."""
 
     def save(self, directory: str | os.PathLike) -> None:
@@ -89,6 +99,13 @@ class NetworkFiles:
         _atomic(paths["network.bif"], self.bn_.saveBIF)
         _atomic(paths["cpts.npz"], npz_writer(cpts))
         _atomic(paths["discretizers.npz"], npz_writer(arrays))
+        counts = getattr(self, "counts_", None)
+        checked = list(_DATA_FILES)
+        if counts is not None:
+            _atomic(os.path.join(directory, _COUNTS), npz_writer(dict(counts)))
+            checked.append(_COUNTS)
+        elif os.path.exists(os.path.join(directory, _COUNTS)):
+            os.remove(os.path.join(directory, _COUNTS))  # a stale file of an earlier save must not pair with this one
         meta = {
             "format": _FORMAT,
             "version": _VERSION,
@@ -103,7 +120,7 @@ class NetworkFiles:
                 "random_state": self.random_state if isinstance(self.random_state, (int, type(None))) else None,
             },
             "variables": meta_vars,
-            "sha256": {f: _sha256(paths[f]) for f in _DATA_FILES},
+            "sha256": {f: _sha256(os.path.join(directory, f)) for f in checked},
         }
 
         def write_json(tmp: str) -> None:
@@ -125,9 +142,13 @@ class NetworkFiles:
                 meta = json.load(fh)
             if meta.get("format") != _FORMAT or meta.get("version") != _VERSION:
                 raise CorruptFileError(f"network.json is not a {_FORMAT} v{_VERSION} file")
-            for f in _DATA_FILES:
-                if _sha256(paths[f]) != meta["sha256"][f]:
+            for f in _DATA_FILES + ((_COUNTS,) if _COUNTS in meta["sha256"] else ()):
+                path = os.path.join(directory, f)
+                if not os.path.isfile(path):
+                    raise CorruptFileError(f"{f} is missing from the saved network directory")
+                if _sha256(path) != meta["sha256"][f]:
                     raise CorruptFileError(f"{f} does not match the checksum in network.json")
+            counts = _read_counts(directory) if _COUNTS in meta["sha256"] else None
             variables, cards = [], {}
             with np.load(paths["discretizers.npz"], allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
@@ -178,6 +199,9 @@ class NetworkFiles:
             if exact.shape != approx.shape or not np.allclose(exact, approx, rtol=0, atol=1e-6):
                 raise CorruptFileError(f"the CPT of {name!r} in cpts.npz does not match network.bif")
             tensor.fillWith(exact.ravel().tolist())  # restore float64 precision lost by the reader
+        if counts is not None and (set(counts) != set(cpts) or any(counts[n].shape != cpts[n].shape for n in cpts)):
+            raise CorruptFileError("counts.npz does not match the network's CPTs")
+        net.counts_ = counts
         net.bn_ = bn
         net.variables_ = spec
         net.discretizers_ = discretizers

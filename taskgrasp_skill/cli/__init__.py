@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from taskgrasp_skill._version import __version__
-from taskgrasp_skill.cli import benchmark, database, evaluate, loop, train, world
+from taskgrasp_skill.cli import benchmark, database, evaluate, loop, practice, train, world
 from taskgrasp_skill.exceptions import TaskGraspError
 
 DESCRIPTION = """\
@@ -22,7 +22,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"taskgrasp-skill {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in (world, database, train, loop, benchmark, evaluate):  # the order `--help` lists them in
+    for module in (world, database, train, loop, practice, benchmark, evaluate):  # the order `--help` lists them in
         module.add_commands(sub)
     return parser
 

@@ -33,8 +33,11 @@ def _train(args: argparse.Namespace) -> int:
         settings["robot_label_states"] = {**defaults.robot_label_states, **_parse_by_hand(args.robot_label_states, {})}
     if args.robot_all_grasps is not None:
         settings["robot_all_grasps"] = tuple(args.robot_all_grasps)
-    config = TrainConfig(**settings)  # every setting checked here, before anything is written
-    manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, config=config)
+    if args.experience_weight is not None:
+        settings["experience_weight"] = args.experience_weight
+    config = TrainConfig(**settings)
+    manifest = train_models(args.db, args.out, hands=hands, seed=args.seed, progress=not args.quiet, config=config,
+                            experience=args.experience)
     robots = [h for h in hands if h != "human"]
     if robots and not args.no_klr:
         from taskgrasp_skill.train_klr import train_klr_models
@@ -42,7 +45,8 @@ def _train(args: argparse.Namespace) -> int:
         manifest = train_klr_models(args.db, args.out, robots, seed=args.seed, progress=not args.quiet, config=config)
     for hand, entry in manifest["hands"].items():
         picked = "; ".join(f"{t}: {', '.join(e['selected'])}" for t, e in entry["tasks"].items())
-        print(f"{hand}: {entry['n_train']} training grasps; selected features -> {picked}")
+        learnt = f" + {entry['experience']['grasps']} executed" if "experience" in entry else ""
+        print(f"{hand}: {entry['n_train']} training grasps{learnt}; selected features -> {picked}")
     print(f"models written to {args.out}")
     return 0
 
@@ -76,6 +80,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="robot hands whose full networks (the skill's grasp choice) learn from all their stable "
                         "labelled grasps instead of the balanced per-task sets (default: armar; none given: "
                         "neither)")
+    p.add_argument("--experience", default=None, metavar="DIR",
+                   help="a practice folder (taskgrasp practice): each robot hand's full networks also learn their "
+                        "parameters from the grasps it executed there")
+    p.add_argument("--experience-weight", type=float, default=None, metavar="W",
+                   help="how many database grasps one executed grasp counts as (default: 1)")
     p.add_argument("--no-klr", action="store_true",
                    help="skip the robot hands' KLR baselines (the benchmark's klr policy), trained by default")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

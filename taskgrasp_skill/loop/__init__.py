@@ -11,11 +11,11 @@ Example:
     >>> summarize(outcomes)["task_success"]  # doctest: +SKIP
 """
 
-from taskgrasp_skill.loop.episode import LIFT_SUCCESS, MAX_STEPS, execute_plan, run_episode
+from taskgrasp_skill.loop.episode import LIFT_SUCCESS, MAX_STEPS, episode_experience, execute_plan, run_episode
 from taskgrasp_skill.loop.judge import affording_grasps, affording_simulated, chosen_affording, judge_grasp
 from taskgrasp_skill.loop.observer import EpisodeObserver
 from taskgrasp_skill.loop.outcome import EpisodeOutcome, rate_interval, summarize
 
-__all__ = ["EpisodeOutcome", "EpisodeObserver", "run_episode", "execute_plan", "summarize", "rate_interval",
+__all__ = ["EpisodeOutcome", "episode_experience", "EpisodeObserver", "run_episode", "execute_plan", "summarize", "rate_interval",
            "judge_grasp", "affording_simulated", "affording_grasps", "chosen_affording", "LIFT_SUCCESS",
            "MAX_STEPS"]

@@ -16,7 +16,8 @@ from typing import TYPE_CHECKING
 from taskgrasp_skill.loop.judge import affording_simulated, chosen_affording, judge_grasp
 from taskgrasp_skill.loop.observer import EpisodeObserver
 from taskgrasp_skill.loop.outcome import EpisodeOutcome
-from taskgrasp_skill.skill import LIFT_HELD, Candidate, GoalEstimate, Plan, TaskGraspSkill
+from taskgrasp_skill.exceptions import InvalidInputError
+from taskgrasp_skill.skill import LIFT_HELD, Candidate, Experience, GoalEstimate, Plan, TaskGraspSkill
 
 if TYPE_CHECKING:
     from taskgrasp_skill.envs.imitation import TaskGraspImitation
@@ -141,3 +142,19 @@ def _outcome(env: TaskGraspImitation, episode: int, goal: GoalEstimate, plan: Pl
         chosen_affording=chosen_affording(env.robot_hand, cand, plan, env.demo.task),
         rehearsed_held=None if plan.grasp is None or plan.grasp.rehearsed is None else plan.grasp.rehearsed.held,
     )
+
+
+def episode_experience(skill: TaskGraspSkill, outcome: EpisodeOutcome) -> Experience:
+    """What the skill can learn from the episode it just ran: the executed grasp's features as it perceived
+    them before acting, whether it held, and whether it served the demonstrated task (the one verdict an
+    episode gives; the other tasks' networks learn nothing from it).
+
+    Raises:
+        InvalidInputError: the skill's last plan is not the outcome's, or it executed no grasp.
+    """
+    plan = skill.plan
+    if plan is None or plan.object.candidate.name != outcome.chosen_object or plan.grasp is None:
+        raise InvalidInputError("the skill's last plan did not execute the grasp of this outcome")
+    if plan.grasp.features is None:
+        raise InvalidInputError("the executed grasp was never closed in simulation: no features to learn from")
+    return Experience(plan.grasp.features, outcome.held, {outcome.true_task: bool(outcome.task_satisfied)})

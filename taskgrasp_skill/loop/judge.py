@@ -63,6 +63,15 @@ def judge_observed(hand: HandSpec, candidate: Candidate, grasp: GraspChoice, see
     return ok, "" if ok else f"the grasp does not afford {task} (tutor margin {tutor.margins(rec)[task]:.2f})"
 
 
+def tutor_labels(hand: HandSpec, candidate: Candidate, grasp: GraspChoice,
+                 seen: ObservedGrasp | None) -> dict[str, bool] | None:
+    """Every task's verdict of the tutor's rules (no noise) on the robot's grasp as observed (None: no contact)."""
+    if seen is None:
+        return None
+    rec = _record(hand, candidate, grasp, seen.contacts, seen.object_T_palm, seen.fingertips, seen.features)
+    return Tutor(noise=None)(rec)
+
+
 def affording_simulated(hand_name: str, candidate: Candidate, plan: Plan, task: str) -> int:
     """How many grasps the skill simulated on the chosen object held and afford `task` by the tutor.
 

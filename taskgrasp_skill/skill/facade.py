@@ -27,6 +27,7 @@ from taskgrasp_skill.skill import goal as goal_inference
 from taskgrasp_skill.skill.check import GraspCheck
 from taskgrasp_skill.skill.config import SkillConfig
 from taskgrasp_skill.skill.executor import PlanExecutor, finger_command, plan_waypoints
+from taskgrasp_skill.skill.experience import Experience, learn
 from taskgrasp_skill.skill.objects import select_object
 from taskgrasp_skill.skill.ranking import rank_grasps
 from taskgrasp_skill.skill.policy import GraspPolicy, PolicyInput, resolve_policy
@@ -109,6 +110,17 @@ class TaskGraspSkill:
         if ev is None:
             raise InvalidInputError("observe a demonstration (or pass evidence) before infer_goal")
         return goal_inference.infer_goal(self.human_models, goal_inference.check_evidence(ev, self.human))
+
+    def learn(self, experience: Experience, weight: float = 1.0) -> tuple[str, ...]:
+        """Update the robot networks' parameters from one executed grasp (Dirichlet counts); the tasks updated.
+
+        After an episode: `skill.learn(episode_experience(skill, outcome))` (taskgrasp_skill.loop). The update
+        equals training on the same grasps in one go (`taskgrasp train --experience`).
+
+        Raises:
+            InvalidInputError: not an `Experience`, a bad weight, or networks saved without their counts.
+        """
+        return learn(self.robot_models, experience, weight)  # the networks reset their caches themselves
 
     def task_weights(self, task: TaskTarget) -> dict[str, float]:
         """The tasks a target asks to serve, with their weights."""
