@@ -10,11 +10,11 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-from taskgrasp_skill.envs.scene import SceneConfig
+from taskgrasp_skill.envs.scene import SCENES, SceneConfig, scene_named
 
 # eagerly, a first import of the skill would re-enter it half made: skill -> envs -> imitation -> skill
 _LAZY = {"make_imitation_env": "taskgrasp_skill.envs.factory", "TaskGraspImitation": "taskgrasp_skill.envs.imitation"}
-__all__ = ["SceneConfig", "TaskGraspImitation", "make_imitation_env"]
+__all__ = ["SCENES", "SceneConfig", "TaskGraspImitation", "make_imitation_env", "scene_named"]
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from taskgrasp_skill.envs.factory import make_imitation_env

@@ -153,6 +153,7 @@ class TaskGraspImitation(FastSubsteps, ManipulationEnv):
                         for i, (c, inst) in enumerate(zip(classes, self.instances))]
         human = self.demonstrator
         human.draw(self.rng)
+        self.offsets = self.scene.offsets(self.rng)  # after every other draw: a staged table draws none
         extra = [TaskGraspObject(DEMO_OBJECT, human.instance)] if human.demo else []
         self.model = ManipulationTask(mujoco_arena=arena, mujoco_robots=[robot],
                                       mujoco_objects=self.objects + extra)
@@ -163,7 +164,7 @@ class TaskGraspImitation(FastSubsteps, ManipulationEnv):
         root = ET.Element("mujoco")
         world = ET.SubElement(root, "worldbody")
         self.demonstrator.add_stage(world)
-        self.scene.add_risers(world, self.instances, self.yaws)
+        self.scene.add_risers(world, self.instances, self.yaws, self.offsets)
         self.demonstrator.add_hand(root, world)
         for el in world:
             self.model.worldbody.append(el)
@@ -225,7 +226,7 @@ class TaskGraspImitation(FastSubsteps, ManipulationEnv):
         super()._reset_internal()
         d = self.sim.data._data
         for i, (obj, yaw) in enumerate(zip(self.objects, self.yaws)):
-            self.sim.data.set_joint_qpos(obj.joints[0], self.scene.rest_qpos(i, obj.instance, yaw))
+            self.sim.data.set_joint_qpos(obj.joints[0], self.scene.rest_qpos(i, obj.instance, yaw, self.offsets[i]))
         if self.demo:
             demo_obj = [o for o in self.model.mujoco_objects if o.name == DEMO_OBJECT][0]
             self.sim.data.set_joint_qpos(demo_obj.joints[0], self.demonstrator.object_qpos())
@@ -379,12 +380,12 @@ class TaskGraspImitation(FastSubsteps, ManipulationEnv):
         out = []
         for g in range(m.ngeom):
             name = m.geom(g).name
-            if name == "table_collision" or name.startswith(f"riser{index}_"):
+            if self.scene.stands_under(name, index):
                 world_T_geom = np.eye(4)
                 world_T_geom[:3, :3] = d.geom_xmat[g].reshape(3, 3)
                 world_T_geom[:3, 3] = d.geom_xpos[g]
                 pos, quat = matrix_to_pose(obj_T_world @ world_T_geom)
-                stand = name != "table_collision" and self.instances[index].object_class in self.upside_down
+                stand = name.startswith("riser") and self.instances[index].object_class in self.upside_down
                 out.append(Support(tuple(pos), tuple(m.geom_size[g]), tuple(quat), stand))
         return tuple(out)
 

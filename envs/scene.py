@@ -1,8 +1,11 @@
-"""The staged table of the imitation world: which objects stand where, on what, and which way up.
+"""The robot's table in the imitation world: which objects stand where, on what, and which way up.
 
-`SceneConfig` holds the layout (the candidate classes, their slots, the stands' height, which classes are
-presented upside down or on their side) and checks it once, when it is made; `riser_supports` gives the
-stand under each object. The table, the arm's home and the presentation turns are module constants.
+`SceneConfig` holds the layout (the candidate classes, their slots and how far a seed may move them, what they
+stand on and how high, which classes are presented upside down or on their side) and checks it once, when it
+is made. Two kinds of stands: "risers", a pedestal of its own under each object (the staged table, with the mug
+upside down: `SceneConfig.staged()`), and "platform", one raised surface under them all on which each stands
+as in a kitchen (`SceneConfig.natural()`). `riser_supports` gives the pedestals under an object. The table,
+the arm's home and the presentation turns are module constants.
 """
 
 from __future__ import annotations
@@ -33,6 +36,10 @@ ON_SIDE_CLASSES = ("mug", "bottle")  # round bodies, which can lie on two rails 
 R_ON_SIDE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 Q_ON_SIDE = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])
 RAIL_SPREAD = 0.6  # the rails run at +-0.6 of the body's radius from its axis, so it cannot roll off
+STANDS = ("risers", "platform")  # a pedestal per object, or one common surface under them all
+PLATFORM_MARGIN = 0.14  # the platform reaches this far beyond every slot: room for the largest object's footprint
+NATURAL_JITTER = 0.03  # a natural table's objects stand anywhere within 3 cm of their slots
+PLATFORM = "platform"  # the geom name of the common surface
 
 Slot = tuple[float, float]
 Block = tuple[np.ndarray, np.ndarray, float]  # a riser block: centre xy, half-sizes xy, top z
@@ -134,25 +141,43 @@ def check_slots(slots: Sequence[Slot], n_objects: int) -> tuple[Slot, ...]:
     return tuple((float(x), float(y)) for x, y in xy)
 
 
-def check_riser_height(height: float) -> float:
-    """The stands' height, checked: 2-40 cm (the Panda reaches nothing higher; a hand needs room below).
+def check_riser_height(height: float, stands: str = "risers") -> float:
+    """The stands' height, checked: 2-40 cm for pedestals (a hand needs room below), 0-40 cm for a platform (0:
+    the objects stand on the table top); the Panda reaches nothing higher.
 
     Args:
         height: metres.
+        stands: "risers" or "platform".
 
     Returns:
         The height as a float.
 
     Raises:
-        InvalidInputError: not a number, or outside 0.02-0.4 m.
+        InvalidInputError: not a number, or outside its range.
     """
     try:
         h = float(height)
     except (TypeError, ValueError) as exc:
         raise InvalidInputError(f"riser_height must be a number of metres; got {height!r}") from exc
-    if not (np.isfinite(h) and 0.02 <= h <= 0.4):
-        raise InvalidInputError(f"riser_height must be between 0.02 and 0.4 m; got {height!r}")
+    low = 0.0 if stands == PLATFORM else 0.02
+    if not (np.isfinite(h) and low <= h <= 0.4):
+        raise InvalidInputError(f"riser_height must be between {low} and 0.4 m with {stands}; got {height!r}")
     return h
+
+
+def check_jitter(jitter: float) -> float:
+    """How far (m, each of x and y) a seed may move an object from its slot, checked: 0-5 cm (slots are 15 cm apart).
+
+    Raises:
+        InvalidInputError: not a number, or outside 0-0.05 m.
+    """
+    try:
+        j = float(jitter)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"jitter must be a number of metres; got {jitter!r}") from exc
+    if not (np.isfinite(j) and 0.0 <= j <= 0.05):
+        raise InvalidInputError(f"jitter must be between 0 and 0.05 m; got {jitter!r}")
+    return j
 
 
 def _check_classes(classes: Sequence[str], allowed: Sequence[str], how: str) -> tuple[str, ...]:
@@ -215,6 +240,8 @@ class SceneConfig:
         riser_height: the height of the stands the candidates rest on (m).
         upside_down: the classes that stand on their rim.
         on_side: the classes that lie on their side on two rails.
+        stands: "risers" (a pedestal per object, shaped to it) or "platform" (one surface under them all).
+        jitter: how far (m) the episode's seed moves each object from its slot, in x and y (uniformly).
 
     Raises:
         UnknownNameError: an unknown object class.
@@ -228,6 +255,8 @@ class SceneConfig:
         True
         >>> SceneConfig(objects=("mug", "hammer"), slots=((0.05, -0.2), (-0.15, 0.2)), riser_height=0.08).slots
         ((0.05, -0.2), (-0.15, 0.2))
+        >>> SceneConfig.natural().upside_down, SceneConfig.natural().stands  # every object as in a kitchen
+        ((), 'platform')
     """
 
     objects: tuple[str, ...] = ("hammer", "sedan", "mug")
@@ -235,16 +264,43 @@ class SceneConfig:
     riser_height: float = RISER_HEIGHT
     upside_down: tuple[str, ...] = UPSIDE_DOWN
     on_side: tuple[str, ...] = ()
+    stands: str = "risers"
+    jitter: float = 0.0
 
     def __post_init__(self) -> None:
         objects = (self.objects,) if isinstance(self.objects, str) else tuple(self.objects)
         for c in objects:
             check_name("object class", c, OBJECT_CLASSES)
-        slots, height = check_slots(self.slots, len(objects)), check_riser_height(self.riser_height)
+        check_name("kind of stands", self.stands, STANDS)
+        slots, height = check_slots(self.slots, len(objects)), check_riser_height(self.riser_height, self.stands)
         down, side = check_presentation(self.upside_down, self.on_side)
+        if self.stands == PLATFORM and (down or side):
+            raise InvalidInputError(f"on a platform every object stands as it would on a kitchen table; "
+                                    f"upside_down={down} and on_side={side} need stands='risers'")
         for name, value in (("objects", objects), ("slots", slots), ("riser_height", height), ("upside_down", down),
-                            ("on_side", side)):
+                            ("on_side", side), ("jitter", check_jitter(self.jitter))):
             object.__setattr__(self, name, value)  # frozen: the checked, normalised values replace the given
+
+    @classmethod
+    def staged(cls, **changes: object) -> "SceneConfig":
+        """The staged table (the default): a pedestal under each object, the mug upside down on its rim."""
+        return cls(**changes)
+
+    @classmethod
+    def natural(cls, **changes: object) -> "SceneConfig":
+        """A kitchen table: every object stands on one raised surface as it would at home (the mug upright, the
+        hammer and the car on their base), within `NATURAL_JITTER` of its slot."""
+        return cls(**({"upside_down": (), "stands": PLATFORM, "jitter": NATURAL_JITTER} | changes))
+
+    def offsets(self, rng: np.random.Generator) -> np.ndarray:
+        """Each object's seeded (dx, dy) from its slot (no draw at all without jitter: staged tables stay as seeded)."""
+        if self.jitter == 0.0:
+            return np.zeros((len(self.objects), 2))
+        return rng.uniform(-self.jitter, self.jitter, size=(len(self.objects), 2))
+
+    def stands_under(self, geom: str, index: int) -> bool:
+        """Whether a geom of the world (by name) is something candidate `index` may rest on or meet below it."""
+        return geom in ("table_collision", PLATFORM) or geom.startswith(f"riser{index}_")
 
     def to_dict(self) -> dict:
         """Plain-data form (for a run's metadata)."""
@@ -258,9 +314,11 @@ class SceneConfig:
             return R_ON_SIDE.copy()
         return None
 
-    def rest_qpos(self, index: int, inst: ObjectInstance, yaw: float) -> np.ndarray:
-        """The free joint's qpos (position, wxyz) of candidate `index` at rest on its stand, turned by `yaw`."""
-        x, y = self.slots[index]
+    def rest_qpos(self, index: int, inst: ObjectInstance, yaw: float,
+                  offset: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+        """The free joint's qpos (position, wxyz) of candidate `index` at rest on its stand, turned by `yaw` and
+        moved by `offset` from its slot."""
+        x, y = np.asarray(self.slots[index]) + np.asarray(offset, dtype=float)
         quat = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
         turn = self.rest_rotation(inst.object_class)
         if turn is not None:  # turned first, then yawed about the world's vertical
@@ -270,9 +328,15 @@ class SceneConfig:
         pos = (x, y, TABLE_TOP + self.riser_height + 0.5 * inst.size[2] + 0.001)
         return np.r_[pos, quat]
 
-    def add_risers(self, world: ET.Element, instances: Sequence[ObjectInstance], yaws: Sequence[float]) -> None:
-        """Add each candidate's riser blocks (geoms `riser<i>_<k>`) to an MJCF worldbody, at its slot and yaw."""
-        for i, (inst, (x, y), yaw) in enumerate(zip(instances, self.slots, yaws)):
+    def add_risers(self, world: ET.Element, instances: Sequence[ObjectInstance], yaws: Sequence[float],
+                   offsets: np.ndarray | None = None) -> None:
+        """Add the stands to an MJCF worldbody: each candidate's riser blocks (geoms `riser<i>_<k>`) at its place
+        and yaw, or the one platform under every slot (geom `platform`; none at height 0)."""
+        if self.stands == PLATFORM:
+            self._add_platform(world)
+            return
+        places = np.asarray(self.slots) + (np.zeros((len(self.slots), 2)) if offsets is None else offsets)
+        for i, (inst, (x, y), yaw) in enumerate(zip(instances, places, yaws)):
             c, sn = np.cos(yaw), np.sin(yaw)
             on_rim = inst.object_class in self.upside_down
             masks = ({"contype": str(STAND_CONTYPE), "conaffinity": str(STAND_CONAFFINITY)} if on_rim else {})
@@ -283,3 +347,24 @@ class SceneConfig:
                               pos=f"{cx} {cy} {TABLE_TOP + 0.5 * height}", quat=f"{np.cos(yaw / 2)} 0 0 {np.sin(yaw / 2)}",
                               size=f"{half[0]} {half[1]} {0.5 * height}", rgba="0.55 0.57 0.6 1",
                               friction="1 0.005 0.0001", **masks)
+
+    def _add_platform(self, world: ET.Element) -> None:
+        """The common raised surface: a box reaching `PLATFORM_MARGIN` (and the jitter) beyond every slot."""
+        if self.riser_height == 0.0:
+            return
+        xy = np.asarray(self.slots)
+        low, high = xy.min(axis=0) - PLATFORM_MARGIN - self.jitter, xy.max(axis=0) + PLATFORM_MARGIN + self.jitter
+        centre, half = 0.5 * (low + high), 0.5 * (high - low)
+        ET.SubElement(world, "geom", name=PLATFORM, type="box",
+                      pos=f"{centre[0]} {centre[1]} {TABLE_TOP + 0.5 * self.riser_height}",
+                      size=f"{half[0]} {half[1]} {0.5 * self.riser_height}", rgba="0.55 0.57 0.6 1",
+                      friction="1 0.005 0.0001")
+
+
+SCENES = {"staged": SceneConfig.staged, "natural": SceneConfig.natural}  # the tables by the name runs record
+
+
+def scene_named(name: str) -> SceneConfig:
+    """A table by name: "staged" (pedestals, the mug upside down) or "natural" (a kitchen table)."""
+    check_name("scene", name, SCENES)
+    return SCENES[name]()

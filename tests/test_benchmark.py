@@ -12,6 +12,7 @@ from scipy.stats import binom
 
 from taskgrasp_skill.benchmark import (SPLITS, BenchmarkConfig, episode_path, loss_cause, mcnemar_exact,
                                        run_benchmark, wilson, write_report)
+from taskgrasp_skill.benchmark.protocol import PRACTICE_SEEDS
 from taskgrasp_skill.exceptions import InvalidInputError, UnknownNameError
 from taskgrasp_skill.model_files import default_models_dir
 from taskgrasp_skill.tutor import AFFORDING_CLASSES
@@ -55,6 +56,9 @@ def test_the_splits_are_sealed_from_each_other_and_bad_settings_refused():
         BenchmarkConfig(policies=("bn", "bn"))
     with pytest.raises(UnknownNameError, match="shadow"):
         BenchmarkConfig(robots=("shadow",))
+    with pytest.raises(UnknownNameError, match="kitchen"):
+        BenchmarkConfig(scene="kitchen")
+    assert not set(PRACTICE_SEEDS) & (set(SPLITS["dev"]) | set(SPLITS["test"]))  # practice never meets a split
 
 
 def test_a_run_reproduces_the_recorded_episodes_resumes_and_reports(tmp_path):
@@ -80,6 +84,9 @@ def test_a_run_reproduces_the_recorded_episodes_resumes_and_reports(tmp_path):
     assert {r["seed"] for r in rows} == {1000, 1001}
     with pytest.raises(InvalidInputError, match="split"):
         run_benchmark(out, BenchmarkConfig(robots=("sdh",), split="test", episodes=1), progress=False)
+    with pytest.raises(InvalidInputError, match="scene"):  # the episodes so far were on the staged table
+        run_benchmark(out, BenchmarkConfig(robots=("sdh",), policies=first.policies, split="dev", episodes=2,
+                                           scene="natural"), progress=False, demos=held_out)
     with pytest.raises(InvalidInputError, match="demos"):  # the dev split's own demonstrations, not the reference's
         run_benchmark(out, BenchmarkConfig(robots=("sdh",), policies=first.policies, split="dev", episodes=2),
                       progress=False)

@@ -23,7 +23,7 @@ from taskgrasp_skill.database import (
     read_label_file,
     resolve_tutor,
 )
-from taskgrasp_skill.database.generate import _Lock
+from taskgrasp_skill.database.generate import HandLock
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, UnknownNameError
 from taskgrasp_skill.tutor import default_tutor
 
@@ -213,7 +213,7 @@ def test_bad_arguments_are_refused(tmp_path):
 
 
 def test_concurrent_generate_is_refused(tmp_path):
-    lock = _Lock(tmp_path / "sdh")
+    lock = HandLock(tmp_path / "sdh")
     try:
         with pytest.raises(DatabaseBusyError, match="another process"):
             generate(tmp_path, ["sdh"], trials=25, workers=1, tutor=default_tutor(0), progress=False)
@@ -269,7 +269,7 @@ def test_refused_arguments_create_nothing_and_remove_nothing(tmp_path):
         generate(tmp_path / "empty", ["sdh"], chunk_size=30, **kw)
     assert (tmp_path / "empty").is_dir()  # it was there before
     # a failure after the hand folder was made (another process holds a lock) leaves the new database folder out
-    lock = _Lock(tmp_path / "busy" / "human")
+    lock = HandLock(tmp_path / "busy" / "human")
     try:
         with pytest.raises(DatabaseBusyError):
             generate(tmp_path / "busy", ["sdh", "human"], **kw)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from scipy.stats import binomtest
 
+from taskgrasp_skill.envs.scene import SCENES
 from taskgrasp_skill.exceptions import InvalidInputError, check_name
 from taskgrasp_skill.hands import ROBOT_HAND_NAMES
 from taskgrasp_skill.loop.outcome import rate_interval
@@ -43,6 +44,7 @@ class BenchmarkConfig:
         policies: the grasp policies, by name (`skill.POLICIES`) or `module:callable`.
         split: "dev" or "test" (SPLITS).
         episodes: episodes per hand and policy: the split's first seeds.
+        scene: the robot's table by name (`envs.SCENES`: "staged" or "natural").
 
     Raises:
         InvalidInputError, UnknownNameError: an unknown hand or split, no policy, a repeated one, or a count
@@ -53,8 +55,10 @@ class BenchmarkConfig:
     policies: tuple[str, ...] = ("bn-rehearse",)
     split: str = "test"
     episodes: int = 100
+    scene: str = "staged"
 
     def __post_init__(self) -> None:
+        check_name("scene", self.scene, SCENES)
         object.__setattr__(self, "robots", tuple(dict.fromkeys(self.robots)))
         for r in self.robots:
             check_name("robot hand", r, ROBOT_HAND_NAMES)

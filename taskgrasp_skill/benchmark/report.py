@@ -137,13 +137,15 @@ def write_report(out_dir: str | Path, rows: Sequence[dict], config: BenchmarkCon
     (out / "outcomes.tmp.parquet").replace(out / "outcomes.parquet")
     plot_success(df, config.policies, out / "success.png")
     versions = _versions()
-    info = {"split": config.split, "seeds": [config.seeds[0], config.seeds[-1]], "episodes": config.episodes,
+    info = {"split": config.split, "scene": config.scene, "seeds": [config.seeds[0], config.seeds[-1]],
+            "episodes": config.episodes,
             "robots": list(config.robots), "policies": list(config.policies), **run, "versions": versions}
     atomic_write_text(out / "run.json", json.dumps(info, indent=1, default=str))
     mean_episode = float(df["wall_seconds"].mean())
     lines = [f"# Benchmark of the imitation loop: split `{config.split}`", "",
              f"Seeds {config.seeds[0]}-{config.seeds[-1]} ({config.episodes} episodes per hand and policy), "
-             f"policies {', '.join(config.policies)}, demonstrations `{run.get('demos', '?')}`; "
+             f"the {config.scene} table, policies {', '.join(config.policies)}, demonstrations "
+             f"`{run.get('demos', '?')}`; "
              f"{run['workers']} {'Ray tasks at once' if run.get('executor') == 'ray' else 'worker processes'} "
              f"on {run['cores']} cores. "
              f"Machine probe ({run['probe_steps']} env steps at rest): {run['probe_before']:.2f} s before, "

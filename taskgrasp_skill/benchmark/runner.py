@@ -23,6 +23,7 @@ from tqdm import tqdm
 from taskgrasp_skill.benchmark.policies import benchmark_policy
 from taskgrasp_skill.benchmark.protocol import DEMO_FILES, BenchmarkConfig
 from taskgrasp_skill.envs.factory import make_imitation_env
+from taskgrasp_skill.envs.scene import scene_named
 from taskgrasp_skill.episode_jobs import EXECUTORS, run_jobs, worker_state
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError, check_name
 from taskgrasp_skill.io import atomic_write_text, check_output_dir
@@ -65,7 +66,7 @@ def _episode(job: Job) -> dict:
                                                policy=benchmark_policy(policy, state["models"]))
     skill = skills[robot, policy]
     t0 = time.perf_counter()
-    env = make_imitation_env(robot, seed=seed, demos=state["demos"])
+    env = make_imitation_env(robot, seed=seed, demos=state["demos"], scene=scene_named(state["context"]["scene"]))
     skill.seed(seed)  # the plan depends on the seed alone, not on which worker ran what before
     out = run_episode(env, skill, seed).to_dict()
     env.close()
@@ -93,7 +94,8 @@ def _check_settings(out: Path, settings: dict) -> None:
             old = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
             raise CorruptFileError(f"{path} cannot be read: {exc}") from exc
-        for key in ("split", "models", "demos", "demos_sha256"):
+        old.setdefault("scene", "staged")  # runs made before tables had names were on the staged one
+        for key in ("split", "models", "demos", "demos_sha256", "scene"):
             if old.get(key) != settings[key]:
                 raise InvalidInputError(f"{out} holds a benchmark with {key} {old.get(key)!r}, not {settings[key]!r}: "
                                         f"use another --out")
@@ -129,10 +131,11 @@ def run_benchmark(out_dir: str | Path, config: BenchmarkConfig, models_dir: str 
     jobs = [(r, p, s) for r in config.robots for p in config.policies for s in config.seeds]
     out.mkdir(parents=True, exist_ok=True)
     _check_settings(out, {"split": config.split, "models": models, "demos": Path(demos).name,
-                          "demos_sha256": hashlib.sha256(Path(demos).read_bytes()).hexdigest()})
+                          "demos_sha256": hashlib.sha256(Path(demos).read_bytes()).hexdigest(), "scene": config.scene})
     todo = [j for j in jobs if not episode_path(out, j).exists()]
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="benchmark", unit="episode", disable=not progress)
-    run_jobs(todo, models, demos, workers, lambda job, row: _keep(out, job, row, bar), _episode, executor)
+    run_jobs(todo, models, demos, workers, lambda job, row: _keep(out, job, row, bar), _episode, executor,
+             {"scene": config.scene})
     bar.close()
     return [json.loads(episode_path(out, j).read_text()) for j in jobs]
 

@@ -21,7 +21,8 @@ def _benchmark(args: argparse.Namespace) -> int:
 
     robots = ROBOT_HAND_NAMES if "all" in args.robot else tuple(args.robot)
     episodes = QUICK_EPISODES if args.quick else args.episodes
-    config = BenchmarkConfig(robots=robots, policies=tuple(args.policy), split=args.split, episodes=episodes)
+    config = BenchmarkConfig(robots=robots, policies=tuple(args.policy), split=args.split, episodes=episodes,
+                             scene=args.scene)
     models = args.models or default_models_dir()
     probe_before = machine_probe(models)
     try:
@@ -76,6 +77,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--demos", default=None, metavar="FILE",
                    help="the demonstrations file (default: the split's in the models folder: demos_dev.json for dev, "
                         "demos_test.json for test)")
+    p.add_argument("--scene", choices=("staged", "natural"), default="staged",
+                   help="the robot's table: staged (a pedestal per object, the mug upside down) or natural (a "
+                        "kitchen table: every object on one surface as at home) (default: %(default)s)")
     p.add_argument("--quick", action="store_true", help="a smoke run: 2 episodes per hand and policy")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_benchmark)

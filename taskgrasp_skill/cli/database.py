@@ -35,6 +35,14 @@ def _generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _relabel(args: argparse.Namespace) -> int:
+    from taskgrasp_skill.database.relabel import relabel
+
+    for r in relabel(args.db, tutor=args.tutor, hands=args.hand, labels=args.labels, progress=not args.quiet):
+        print(f"{r.hand}: {r.relabelled} chunks relabelled ({r.labelled} stable trials), {r.already_done} already done")
+    return 0
+
+
 def _stats(args: argparse.Namespace) -> int:
     from taskgrasp_skill.database.storage import database_hands
     from taskgrasp_skill.database.tables import (
@@ -58,6 +66,16 @@ def _stats(args: argparse.Namespace) -> int:
         print()
         print(format_stability_rates(rates))
     return 0
+
+
+def _tutor_arguments(p: argparse.ArgumentParser, seed: str) -> None:
+    """--tutor, --labels and --quiet, as generate and relabel take them."""
+    p.add_argument("--tutor", default=None, metavar="MODULE:CALLABLE",
+                   help=f"the labelling tutor: a tutor object or a factory (called with {seed} if it takes one) "
+                        "(default: taskgrasp_skill.tutor:default_tutor)")
+    p.add_argument("--labels", default=None, metavar="FILE",
+                   help="CSV/Parquet of grasp_id + task columns overriding the tutor's labels (see generate --help)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -100,13 +118,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                         "success if it moves < 5 cm and turns < 15 degrees), stored in the dgb_success, "
                         "dgb_delta_pos and dgb_delta_angle columns and printed by `stats`. A database made with "
                         "it has other settings than one without (default: none)")
-    p.add_argument("--tutor", default=None, metavar="MODULE:CALLABLE",
-                   help="the labelling tutor: a tutor object or a factory (called with seed=--seed if it takes "
-                        "one) (default: taskgrasp_skill.tutor:default_tutor)")
-    p.add_argument("--labels", default=None, metavar="FILE",
-                   help="CSV/Parquet of grasp_id + task columns overriding the tutor's labels (see below)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _tutor_arguments(p, "seed=--seed")
     p.set_defaults(func=_generate)
+
+    p = sub.add_parser("relabel", help="relabel a database's stable grasps with another tutor, without simulating",
+                       description="Apply a tutor's rules (or a labels file) to every stable trial a database "
+                                   "recorded, chunk by chunk, each written back atomically with the new tutor in its "
+                                   "metadata. Rerun the same command after an interruption: the chunks already "
+                                   "relabelled are skipped; until it finishes, the database refuses to load.")
+    p.add_argument("--db", required=True, help="the database folder")
+    p.add_argument("--hand", nargs="+", choices=["human", "armar", "sdh"], default=None,
+                   help="hands to relabel (default: every hand in the folder)")
+    _tutor_arguments(p, "the database's tutor seed")
+    p.set_defaults(func=_relabel)
 
     p = sub.add_parser("stats", help="print Table I (beside the paper's) and the trials by status",
                        description="Print, for each hand in the database folder, the stable grasps labelled with "

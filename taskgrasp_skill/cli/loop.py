@@ -100,7 +100,9 @@ def _imitate(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from taskgrasp_skill.envs import SceneConfig, make_imitation_env
+    import dataclasses
+
+    from taskgrasp_skill.envs import make_imitation_env, scene_named
     from taskgrasp_skill.io import atomic_write_text
     from taskgrasp_skill.loop import run_episode
     from taskgrasp_skill.model_files import default_models_dir, load_demos
@@ -113,7 +115,9 @@ def _imitate(args: argparse.Namespace) -> int:
     demos = load_demos(models)
     skills = {r: TaskGraspSkill(r, SkillConfig.for_hand(r, plan_workers=args.plan_workers), models_dir=models,
                                 seed=args.seed) for r in robots}
-    scene = SceneConfig(upside_down=()) if args.upright else SceneConfig()
+    scene = scene_named(args.scene)
+    if args.upright:
+        scene = dataclasses.replace(scene, upside_down=())
     outcomes: dict[str, list] = {r: [] for r in robots}
     seconds: dict[str, list] = {r: [] for r in robots}
     rng = np.random.default_rng(args.seed)
@@ -171,7 +175,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=non_negative_float, default=0.0,
                    help="sensor noise (std, >= 0) on the perceived features (default: 0)")
     p.add_argument("--no-constraints", action="store_true", help="perceive no constraint features (partial)")
-    p.add_argument("--upright", action="store_true", help="stand the mug upright (the default table turns it over)")
+    p.add_argument("--scene", choices=("staged", "natural"), default="staged",
+                   help="the robot's table: staged (a pedestal per object, the mug upside down) or natural (a "
+                        "kitchen table: every object on one surface as at home) (default: %(default)s)")
+    p.add_argument("--upright", action="store_true", help="stand the mug upright (the staged table turns it over)")
     p.add_argument("--json", default=None, help="also write every outcome, with its times, to this JSON file")
     p.add_argument("--plan-workers", type=positive_int, default=available_cpus(), metavar="N",
                    help="processes the planning's simulated grasps and rehearsals are spread over (default: the "

@@ -18,7 +18,7 @@ def _practice(args: argparse.Namespace) -> int:
 
     robots = ("sdh", "armar") if "all" in args.robot else tuple(dict.fromkeys(args.robot))
     counts = run_practice(args.out, robots, args.episodes, models_dir=args.models, workers=args.workers,
-                          executor=args.executor, tries=args.tries, progress=not args.quiet)
+                          executor=args.executor, tries=args.tries, progress=not args.quiet, scene=args.scene)
     for robot, n in counts.items():
         print(f"{robot}: {n} executed grasps recorded in this run")
     print(f"experience written to {args.out}; learn from it with: taskgrasp train --db DB --out MODELS "
@@ -39,6 +39,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                    help="robot hands (default: all)")
     p.add_argument("--episodes", type=positive_int, required=True, help="episodes per hand: the first practice seeds")
     p.add_argument("--out", required=True, metavar="DIR", help="the experience folder (a rerun resumes it)")
+    p.add_argument("--scene", choices=("staged", "natural"), default="staged",
+                   help="the robot's table (default: %(default)s)")
     p.add_argument("--tries", type=positive_int, default=8, help="grasps executed per episode (default: 8)")
     p.add_argument("--models", default=None, help="models folder (default: the models shipped with the package)")
     p.add_argument("--workers", type=positive_int, default=available_cpus(),

@@ -21,7 +21,7 @@ from taskgrasp_skill.exceptions import InvalidInputError, SimulationError, check
 from taskgrasp_skill.process_pool import die_with_parent, stop_pool
 from taskgrasp_skill.trials import GraspRecord, TrialConfig, TrialRunner
 
-__all__ = ["EXECUTORS", "ChunkJob", "ChunkResult", "run_chunk"]
+__all__ = ["EXECUTORS", "ChunkJob", "ChunkResult", "label_record", "run_chunk"]
 
 EXECUTORS = ("process", "ray")
 
@@ -50,7 +50,7 @@ class ChunkResult:
     seconds: float
 
 
-def _labels(tutor: object, record: GraspRecord, tasks: tuple[str, ...]) -> dict[str, bool]:
+def label_record(tutor: object, record: GraspRecord, tasks: tuple[str, ...]) -> dict[str, bool]:
     """The tutor's labels of a stable record, checked: exactly the tutor's tasks, bool values."""
     labels = tutor(record)
     if not isinstance(labels, Mapping):
@@ -74,7 +74,7 @@ def run_chunk(job: ChunkJob) -> ChunkResult:
         for t in range(job.first, job.last + 1):
             rec = runner.run(t)
             if rec.stable:
-                rec.labels = _labels(job.tutor, rec, tasks)
+                rec.labels = label_record(job.tutor, rec, tasks)
             records.append(rec)
         write_chunk(job.path, records, job.meta)
     counts = dict(Counter(r.status for r in records))

@@ -145,7 +145,7 @@ class GenerateReport:
 
 
 # ----------------------------------------------------------------------------------- planning
-class _Lock:
+class HandLock:
     """An exclusive advisory lock on a hand folder, released when the process ends (even by SIGKILL)."""
 
     def __init__(self, folder: Path):
@@ -358,7 +358,7 @@ def generate(
     locks, jobs, valid = [], [], {}
     try:
         for h in hands:
-            locks.append(_Lock(hand_dir(out, h)))
+            locks.append(HandLock(hand_dir(out, h)))
             meta, rep, todo, valid[h] = _prepare_hand(out, h, counts[h], config, tutor, chunk_size, overwrite,
                                                         first_trial)
             report.hands[h] = rep

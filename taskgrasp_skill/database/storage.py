@@ -86,13 +86,13 @@ def _plain(value: object) -> object:
     return json.loads(json.dumps(value, sort_keys=True))
 
 
-def _find_seed(d: object) -> object:
+def find_seed(d: object) -> object:
     """The first 'seed' entry in a nested description (a tutor's seed may sit in its noise model)."""
     if isinstance(d, Mapping):
         if "seed" in d:
             return d["seed"]
         for v in d.values():
-            found = _find_seed(v)
+            found = find_seed(v)
             if found is not None:
                 return found
     return None
@@ -113,7 +113,7 @@ def build_metadata(hand: str, tasks: Sequence[str], config: TrialConfig, tutor: 
         "tasks": list(check_tasks(tasks)),
         "chunk_size": int(chunk_size),
         "trial_config": cfg,
-        "seeds": {"base_seed": config.base_seed, "tutor": _find_seed(tutor)},
+        "seeds": {"base_seed": config.base_seed, "tutor": find_seed(tutor)},
         "physics": cfg["physics"],
         "tutor": dict(tutor),
         "package_version": __version__,

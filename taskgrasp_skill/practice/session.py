@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from taskgrasp_skill.benchmark.protocol import PRACTICE_SEEDS
 from taskgrasp_skill.envs.factory import make_imitation_env
+from taskgrasp_skill.envs.scene import SCENES, SceneConfig, scene_named
 from taskgrasp_skill.episode_jobs import EXECUTORS, run_jobs, worker_state
 from taskgrasp_skill.exceptions import InvalidInputError, check_name
 from taskgrasp_skill.features import TASKS
@@ -87,9 +88,10 @@ class PracticePolicy:
         return row
 
 
-def practice_episode(robot: str, seed: int, skill: TaskGraspSkill, demos: list, tries: int) -> list[dict]:
+def practice_episode(robot: str, seed: int, skill: TaskGraspSkill, demos: list, tries: int,
+                     scene: SceneConfig = SceneConfig()) -> list[dict]:
     """The experience rows of one practice episode (the skill is reseeded by `seed`; its policy is replaced)."""
-    env = make_imitation_env(robot, seed=seed, demos=demos)
+    env = make_imitation_env(robot, seed=seed, demos=demos, scene=scene)
     try:
         env.reset()
         task = env.demo.task
@@ -109,23 +111,28 @@ def _practice_job(job: tuple) -> dict:
     if robot not in state["skills"]:
         state["skills"][robot] = TaskGraspSkill(robot, models_dir=state["models"])
     t0 = time.perf_counter()
-    rows = practice_episode(robot, seed, state["skills"][robot], state["demos"], tries)
+    rows = practice_episode(robot, seed, state["skills"][robot], state["demos"], tries,
+                            scene_named(state["context"]["scene"]))
     return {"rows": rows, "seconds": time.perf_counter() - t0}
 
 
-def practice_settings(robot: str, models: str, demos: str, tries: int) -> dict:
+def practice_settings(robot: str, models: str, demos: str, tries: int, scene: str) -> dict:
     """What a practice run's rows depend on (a rerun with other settings is refused)."""
     models_dir = Path(models)
     manifest = models_dir / "manifest.json"
-    return {"format": FORMAT, "version": VERSION, "hand": robot, "tries": tries, "demos": Path(demos).name,
+    return {"format": FORMAT, "version": VERSION, "hand": robot, "tries": tries, "scene": scene,
+            "demos": Path(demos).name,
             "demos_sha256": hashlib.sha256(Path(demos).read_bytes()).hexdigest(),
             "models_sha256": hashlib.sha256(manifest.read_bytes()).hexdigest() if manifest.exists() else ""}
 
 
 def run_practice(out_dir: str | Path, robots: tuple[str, ...], episodes: int, models_dir: str | Path | None = None,
                  workers: int = 1, executor: str = "process", tries: int = DEFAULT_TRIES,
-                 progress: bool = True) -> dict[str, int]:
+                 progress: bool = True, scene: str = "staged") -> dict[str, int]:
     """Run the practice episodes of `robots` not yet in `out_dir` (the first `episodes` practice seeds).
+
+    `scene` names the table (`envs.SCENES`); the rows depend on it, on `tries`, the models and the
+    demonstrations, and a folder holding practice made with others is refused.
 
     Returns:
         Per hand, the number of grasps its experience now holds from these episodes.
@@ -135,6 +142,7 @@ def run_practice(out_dir: str | Path, robots: tuple[str, ...], episodes: int, mo
         UnknownNameError: an unknown robot hand.
     """
     check_name("executor", executor, EXECUTORS)
+    check_name("scene", scene, SCENES)
     for r in robots:
         check_name("robot hand", r, ROBOT_HAND_NAMES)
     if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= len(PRACTICE_SEEDS):
@@ -144,7 +152,7 @@ def run_practice(out_dir: str | Path, robots: tuple[str, ...], episodes: int, mo
     models = str(check_models_dir(models_dir if models_dir is not None else default_models_dir()))
     demos = str(Path(models) / DEMOS)
     read_demos(demos)
-    settings = {r: practice_settings(r, models, demos, tries) for r in robots}
+    settings = {r: practice_settings(r, models, demos, tries, scene) for r in robots}
     for r in robots:
         write_settings(out, r, settings[r])
     jobs = [(r, s, tries) for r in robots for s in PRACTICE_SEEDS[:episodes]]
@@ -158,6 +166,6 @@ def run_practice(out_dir: str | Path, robots: tuple[str, ...], episodes: int, mo
         bar.set_postfix_str(f"{job[0]} seed {job[1]}: {len(result['rows'])} grasps", refresh=False)
         bar.update(1)
 
-    run_jobs(todo, models, demos, workers, keep, _practice_job, executor)
+    run_jobs(todo, models, demos, workers, keep, _practice_job, executor, {"scene": scene})
     bar.close()
     return counts
