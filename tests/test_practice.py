@@ -3,6 +3,7 @@ learns online equals a training on the same grasps in one go."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -12,9 +13,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from taskgrasp_skill.database import generate
+from taskgrasp_skill.envs import make_imitation_env
 from taskgrasp_skill.exceptions import CorruptFileError, InvalidInputError
 from taskgrasp_skill.features import TASKS
-from taskgrasp_skill.model_files import HandModels
+from taskgrasp_skill.loop import episode_experience, run_episode
+from taskgrasp_skill.model_files import HandModels, default_models_dir, load_demos
 from taskgrasp_skill.practice import load_experience, run_practice
 from taskgrasp_skill.practice.experience import experience_targets, table_experiences
 from taskgrasp_skill.skill import LIFT_HELD, Experience, TaskGraspSkill, affords
@@ -134,3 +137,16 @@ def test_the_skill_learns_from_an_executed_grasp(practised):
         skill.learn(Experience(features, held=True, labels={"pouring": True}), weight=0.0)
     with pytest.raises(InvalidInputError, match="features"):
         skill.learn(Experience({"obcl": "mug"}, held=True, labels={"pouring": True}))
+
+
+def test_an_episode_gives_the_skill_its_executed_grasp_to_learn_from():
+    skill = TaskGraspSkill("sdh", policy="bn", seed=0)
+    env = make_imitation_env("sdh", seed=1000, demos=load_demos(default_models_dir()))
+    outcome = run_episode(env, skill, 0)
+    env.close()
+    experience = episode_experience(skill, outcome)
+    assert experience.features is skill.plan.grasp.features  # what it perceived before acting
+    assert experience.held == outcome.held and experience.labels == {outcome.true_task: outcome.task_satisfied}
+    assert skill.learn(experience) == (outcome.true_task,)  # only the demonstrated task's verdict is known
+    with pytest.raises(InvalidInputError, match="last plan"):
+        episode_experience(skill, dataclasses.replace(outcome, chosen_object="teapot9"))
