@@ -344,7 +344,8 @@ class SceneConfig:
                 height = self.riser_height + top + 0.5 * inst.size[2]
                 cx, cy = x + c * xy[0] - sn * xy[1], y + sn * xy[0] + c * xy[1]
                 ET.SubElement(world, "geom", name=f"riser{i}_{k}", type="box",
-                              pos=f"{cx} {cy} {TABLE_TOP + 0.5 * height}", quat=f"{np.cos(yaw / 2)} 0 0 {np.sin(yaw / 2)}",
+                              pos=f"{cx} {cy} {TABLE_TOP + 0.5 * height}",
+                              quat=f"{np.cos(yaw / 2)} 0 0 {np.sin(yaw / 2)}",
                               size=f"{half[0]} {half[1]} {0.5 * height}", rgba="0.55 0.57 0.6 1",
                               friction="1 0.005 0.0001", **masks)
 

@@ -60,7 +60,8 @@ def point(args: argparse.Namespace, n: int) -> dict:
     rows = run_benchmark(out / f"benchmark_{tag}", config, models_dir=models, workers=args.workers, progress=False)
     k = sum(r["success"] for r in rows)
     low, high = wilson(k, len(rows))
-    return {"practice_episodes": n, "weight": args.weight, "episodes": len(rows), "task_success": k / len(rows), "low": low, "high": high}
+    return {"practice_episodes": n, "weight": args.weight, "episodes": len(rows), "task_success": k / len(rows),
+            "low": low, "high": high}
 
 
 def main() -> None:

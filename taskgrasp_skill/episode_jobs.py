@@ -1,10 +1,10 @@
 """Episode jobs over worker processes or Ray tasks, each worker loading the models and demonstrations once.
 
 A job is any picklable tuple; `work(job)` (a module-level function, so a pool can send it) runs it in a
-worker and reads the worker's state through `worker_state()`: the models folder, the demonstrations, the run's
-`context` (plain settings every job shares, e.g. the scene) and a cache for its skills. Results come back to `done(job, result)` as they finish, in the caller's process, so
-the caller writes each at once and a killed run loses only the jobs in flight. Used by the benchmark and by
-practice.
+worker and reads the worker's state through `worker_state()`: the models folder, the demonstrations, the
+run's `context` (plain settings every job shares, e.g. the scene) and a cache for its skills. Results come back
+to `done(job, result)` as they finish, in the caller's process, so the caller writes each at once and a killed
+run loses only the jobs in flight. Used by the benchmark and by practice.
 """
 
 from __future__ import annotations

@@ -45,7 +45,7 @@ from taskgrasp_skill.io import atomic_write_text, check_output_dir, check_output
 from taskgrasp_skill.model_files import DEMOS, MANIFEST, HandModels, demo_entry
 from taskgrasp_skill.practice.experience import experience_features, experience_targets, load_experience
 from taskgrasp_skill.selection import select_features
-from taskgrasp_skill.validation import check_share
+from taskgrasp_skill.validation import check_positive, check_share
 
 # Each robot hand's default extra features (`TrainConfig.robot_extra_features`; a bare hand name there means these).
 _DEFAULT_EXTRA_FEATURES: dict[str, tuple[str, ...]] = {"sdh": ("rcoc", "zspan", "hcoc"),
@@ -185,10 +185,8 @@ class TrainConfig:
                    "robot_all_grasps": _robot_hands(self.robot_all_grasps, "robot_all_grasps"),
                    "holdout_fraction": check_share(self.holdout_fraction, "holdout_fraction"),
                    "max_demos_per_task": _count(self.max_demos_per_task, "max_demos_per_task"),
-                   "min_clear_demos": _count(self.min_clear_demos, "min_clear_demos")}
-        w = self.experience_weight
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not np.isfinite(w) or w <= 0:
-            raise InvalidInputError(f"experience_weight must be a positive number; got {w!r}")
+                   "min_clear_demos": _count(self.min_clear_demos, "min_clear_demos"),
+                   "experience_weight": check_positive(self.experience_weight, "experience_weight")}
         if not 0.0 < checked["holdout_fraction"] < 1.0:
             raise InvalidInputError(f"holdout_fraction must be in (0, 1); got {self.holdout_fraction!r}")
         for name, value in checked.items():
@@ -383,9 +381,14 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
         extra, every = config.extra_features(hand), hand in config.robot_all_grasps
         # every grasp's features, derived once for all tasks (only the label differs; robot_all_grasps)
         all_feats = table_features(train_table, hand, extra=bool(extra)) if every else None
+        # the practice's perceived features, read once for all tasks (only T differs)
+        practised = practice.get(hand)
+        learnt = None
+        if practised is not None and practised.num_rows:
+            learnt = practised, experience_features(practised, hand)
         for task in tasks:
             models.networks[task], full.networks[task], entry["tasks"][task] = _train_task(
-                train_table, all_feats, hand, task, seed, config, practice.get(hand))
+                train_table, all_feats, hand, task, seed, config, learnt)
             bar.update()
         models.save(out_dir / hand / "select")
         full.save(out_dir / hand / "full")
@@ -405,7 +408,7 @@ def train_models(db_dir: str | Path, out_dir: str | Path, hands: Sequence[str] =
 
 
 def _train_task(train_table: pa.Table, all_feats: dict | None, hand: str, task: str, seed: int, config: TrainConfig,
-                practice: pa.Table | None) -> tuple[TaskNetwork, TaskNetwork, dict]:
+                learnt: tuple[pa.Table, dict] | None) -> tuple[TaskNetwork, TaskNetwork, dict]:
     """One (hand, task): its select and full networks (the full one also learnt from practice) and manifest entry."""
     extra = config.extra_features(hand)
     bal = balanced_dataset(train_table, hand, task, seed=seed, shortfall="subsample",
@@ -417,16 +420,15 @@ def _train_task(train_table: pa.Table, all_feats: dict | None, hand: str, task: 
     if all_feats is not None:  # every grasp, not the balanced set (robot_all_grasps)
         full_table, full_feats = train_table, all_feats | {"T": task_labels(train_table, task)}
     full = train_task_network(full_feats, hand, None, seed=seed, extra=extra, label_states=config.label_states(hand))
-    if practice is not None and practice.num_rows:
-        _learn_practice(full, practice, hand, task, config.experience_weight)
+    if learnt is not None:
+        _learn_practice(full, *learnt, task, config.experience_weight)
     entry = {"n": int(len(bal)), "n_full": int(len(full_table)), "selected": selected,
              "arcs": [list(a) for a in select.arcs], "full_arcs": [list(a) for a in full.arcs]}
     return select, full, entry
 
 
-def _learn_practice(net: TaskNetwork, table: pa.Table, hand: str, task: str, weight: float) -> None:
+def _learn_practice(net: TaskNetwork, table: pa.Table, feats: dict, task: str, weight: float) -> None:
     """Add a hand's practice to a full network's counts: perceived features, T = held and afforded the task."""
-    feats = experience_features(table, hand)
     rows = {name: feats[name] for name in net.variables_ if name != net.target}
     net.partial_fit(rows | {net.target: experience_targets(table, task)}, sample_weight=np.full(table.num_rows, weight))
 

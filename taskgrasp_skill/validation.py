@@ -46,3 +46,11 @@ def check_share(value: object, name: str) -> float:
             or not 0.0 <= float(value) <= 1.0:
         raise InvalidInputError(f"{name} must be a share in [0, 1]; got {value!r}")
     return float(value)
+
+
+def check_positive(value: object, name: str) -> float:
+    """`value` as a finite positive float, or an InvalidInputError naming `name`."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(value) or float(value) <= 0.0:
+        raise InvalidInputError(f"{name} must be a positive number; got {value!r}")
+    return float(value)

@@ -184,7 +184,8 @@ def test_reconstruct_and_density(fitted: TaskNetwork) -> None:
 
 def test_save_load_round_trip_and_pgmpy_reads_the_bif(fitted: TaskNetwork, tmp_path) -> None:
     fitted.save(tmp_path / "net")
-    assert sorted(os.listdir(tmp_path / "net")) == ["counts.npz", "cpts.npz", "discretizers.npz", "network.bif", "network.json"]
+    assert sorted(os.listdir(tmp_path / "net")) == ["counts.npz", "cpts.npz", "discretizers.npz", "network.bif",
+                                                    "network.json"]
     loaded = TaskNetwork.load(tmp_path / "net")
     test = make_table(50, 4)
     np.testing.assert_array_equal(loaded.predict_proba(test), fitted.predict_proba(test))

@@ -1,8 +1,9 @@
 """The benchmark's protocol: sealed seed ranges, the settings of a run, and the rates it reports.
 
-Two seed ranges (and a third, `PRACTICE_SEEDS`, for the robot's practice, which neither split meets): `dev`, on which settings are chosen (every range the skill's settings were chosen on so
-far lies in it), and `test`, for reporting only, each with its own demonstrations (`DEMO_FILES`, made by
-`benchmark.demos` from disjoint ranges of unseen human trials). A run takes the first N seeds of its split, and each
+Two seed ranges (and a third, `PRACTICE_SEEDS`, for the robot's practice, which neither split meets): `dev`,
+on which settings are chosen (every range the skill's settings were chosen on so far lies in it), and `test`,
+for reporting only, each with its own demonstrations (`DEMO_FILES`, made by `benchmark.demos` from disjoint
+ranges of unseen human trials). A run takes the first N seeds of its split, and each
 seed fixes the table, the object instances and the demonstration drawn, so every policy and hand of a
 run meets the same episodes.
 """

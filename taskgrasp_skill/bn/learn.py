@@ -17,6 +17,7 @@ import numpy as np
 import pyagrum as gum
 from scipy.sparse.csgraph import minimum_spanning_tree
 
+from taskgrasp_skill.bn.counts import PRIORS
 from taskgrasp_skill.exceptions import DimensionError, InvalidInputError, UnknownNameError
 
 __all__ = [
@@ -28,8 +29,6 @@ __all__ = [
     "mutual_information",
     "template_bn",
 ]
-
-_PRIORS = ("bdeu", "smoothing")
 
 
 def as_codes(
@@ -205,8 +204,8 @@ def _write_csv(path: str, codes: np.ndarray, names: Sequence[str]) -> None:
 
 def _set_prior(learner: gum.BNLearner, prior: str, ess: float) -> None:
     """Select the Dirichlet prior of the CPT estimates."""
-    if prior not in _PRIORS:
-        raise UnknownNameError("prior", prior, _PRIORS)
+    if prior not in PRIORS:
+        raise UnknownNameError("prior", prior, PRIORS)
     if not np.isfinite(ess) or ess < 0:
         raise InvalidInputError(f"ess must be a finite non-negative number; got {ess}")
     if prior == "bdeu":

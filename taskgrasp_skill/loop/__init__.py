@@ -16,6 +16,6 @@ from taskgrasp_skill.loop.judge import affording_grasps, affording_simulated, ch
 from taskgrasp_skill.loop.observer import EpisodeObserver
 from taskgrasp_skill.loop.outcome import EpisodeOutcome, rate_interval, summarize
 
-__all__ = ["EpisodeOutcome", "episode_experience", "EpisodeObserver", "run_episode", "execute_plan", "summarize", "rate_interval",
-           "judge_grasp", "affording_simulated", "affording_grasps", "chosen_affording", "LIFT_SUCCESS",
+__all__ = ["EpisodeOutcome", "EpisodeObserver", "run_episode", "execute_plan", "episode_experience", "summarize",
+           "rate_interval", "judge_grasp", "affording_simulated", "affording_grasps", "chosen_affording", "LIFT_SUCCESS",
            "MAX_STEPS"]

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,13 +25,14 @@ from taskgrasp_skill.envs.scene import SCENES, SceneConfig, scene_named
 from taskgrasp_skill.episode_jobs import EXECUTORS, run_jobs, worker_state
 from taskgrasp_skill.exceptions import InvalidInputError, check_name
 from taskgrasp_skill.features import TASKS
-from taskgrasp_skill.hands import ROBOT_HAND_NAMES
+from taskgrasp_skill.hands import ROBOT_HAND_NAMES, HandSpec
 from taskgrasp_skill.io import check_output_dir
 from taskgrasp_skill.loop.judge import tutor_labels
-from taskgrasp_skill.model_files import DEMOS, check_models_dir, default_models_dir, read_demos
+from taskgrasp_skill.model_files import DEMOS, MANIFEST, check_models_dir, default_models_dir, read_demos
 from taskgrasp_skill.parallel import fork_map
 from taskgrasp_skill.practice.experience import FORMAT, VERSION, episode_file, write_episode, write_settings
-from taskgrasp_skill.skill import GoalEstimate, GraspChoice, PolicyInput, PolicySkill, TaskGraspSkill
+from taskgrasp_skill.skill import (Candidate, GoalEstimate, GraspChoice, PolicyInput, PolicySkill, Rehearsal,
+                                   TaskGraspSkill)
 from taskgrasp_skill.trials import volume_samples
 
 DEFAULT_TRIES = 8  # grasps executed per episode: the rehearsal's default, so practice costs about an episode's
@@ -42,7 +42,8 @@ def _offsets(planned: np.ndarray, executed: np.ndarray) -> tuple[float, float, f
     """(short, offset, turn): the executed palm's lag along the planned approach (m), distance (m), angle (deg)."""
     delta = planned[:3, 3] - executed[:3, 3]
     cos = (np.trace(planned[:3, :3].T @ executed[:3, :3]) - 1.0) / 2.0
-    return float(delta @ planned[:3, 2]), float(np.linalg.norm(delta)), float(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    turn = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return float(delta @ planned[:3, 2]), float(np.linalg.norm(delta)), turn
 
 
 class PracticePolicy:
@@ -70,7 +71,7 @@ class PracticePolicy:
         return ranked, given.check_choice
 
     @staticmethod
-    def _row(hand, candidate, g: GraspChoice, r, rank: int, task: str) -> dict:
+    def _row(hand: HandSpec, candidate: Candidate, g: GraspChoice, r: Rehearsal, rank: int, task: str) -> dict:
         """One executed grasp as an experience row (see `practice.experience`)."""
         inst = candidate.instance
         labels = tutor_labels(hand, candidate, g, r.grasp)
@@ -83,7 +84,7 @@ class PracticePolicy:
                "hypothesis": json.dumps(g.hypothesis.to_dict(), sort_keys=True), "sim_stable": bool(g.stable),
                "sim_quality": float(g.quality), "held": bool(r.held), "lifted": float(r.lifted),
                "short": offsets[0], "palm_offset": offsets[1], "palm_turn": offsets[2]}
-        row |= {name: value for name, value in g.features.items()}
+        row |= dict(g.features)
         row |= {f"task_{t}": None if labels is None else bool(labels[t]) for t in TASKS}
         return row
 
@@ -105,21 +106,19 @@ def practice_episode(robot: str, seed: int, skill: TaskGraspSkill, demos: list, 
 
 
 def _practice_job(job: tuple) -> dict:
-    """One practice episode in a worker: its rows and wall time."""
+    """One practice episode in a worker: its rows."""
     robot, seed, tries = job
     state = worker_state()
     if robot not in state["skills"]:
         state["skills"][robot] = TaskGraspSkill(robot, models_dir=state["models"])
-    t0 = time.perf_counter()
     rows = practice_episode(robot, seed, state["skills"][robot], state["demos"], tries,
                             scene_named(state["context"]["scene"]))
-    return {"rows": rows, "seconds": time.perf_counter() - t0}
+    return {"rows": rows}
 
 
 def practice_settings(robot: str, models: str, demos: str, tries: int, scene: str) -> dict:
     """What a practice run's rows depend on (a rerun with other settings is refused)."""
-    models_dir = Path(models)
-    manifest = models_dir / "manifest.json"
+    manifest = Path(models) / MANIFEST
     return {"format": FORMAT, "version": VERSION, "hand": robot, "tries": tries, "scene": scene,
             "demos": Path(demos).name,
             "demos_sha256": hashlib.sha256(Path(demos).read_bytes()).hexdigest(),

@@ -2,8 +2,9 @@
 
 One concept per module: `goal` (perceive a demonstration, infer p(task | e)), `objects` (p(o | t)),
 `ranking` (hypotheses scored by p(a | o, t)), `check` (reach, IK, simulated close), `rehearsal` (try
-with the robot, undo, choose), `executor` (waypoints and actions), `experience` (learning from executed grasps), `config` (`SkillConfig`), `world`
-(the interface a world implements), `results` (what the skill decides) and `facade` (`TaskGraspSkill`).
+with the robot, undo, choose), `executor` (waypoints and actions), `experience` (learning from executed
+grasps), `config` (`SkillConfig`), `world` (the interface a world implements), `results` (what the skill
+decides) and `facade` (`TaskGraspSkill`).
 """
 
 from taskgrasp_skill.skill.config import (DECISIONS, HAND_PRESETS, LIFT_HELD, OBJECT_PRIORS, REHEARSE_POOLS,
@@ -19,8 +20,8 @@ from taskgrasp_skill.skill.results import (GoalEstimate, GraspChoice, ObjectChoi
 from taskgrasp_skill.skill.scoring import TaskScorer, TaskTarget, affords, usable
 from taskgrasp_skill.skill.world import Candidate, Demonstration, RehearsalWorld, SkillWorld
 
-__all__ = ["TaskGraspSkill", "Experience", "SkillConfig", "HAND_PRESETS", "DECISIONS", "OBJECT_PRIORS", "REHEARSE_POOLS",
-           "LIFT_HELD", "Candidate", "Demonstration", "SkillWorld", "RehearsalWorld", "GoalEstimate", "ObjectChoice",
+__all__ = ["TaskGraspSkill", "Experience", "SkillConfig", "HAND_PRESETS", "DECISIONS", "OBJECT_PRIORS",
+           "REHEARSE_POOLS", "LIFT_HELD", "Candidate", "Demonstration", "SkillWorld", "RehearsalWorld", "GoalEstimate", "ObjectChoice",
            "GraspChoice", "Reach", "SimulatedGrasp", "ObservedGrasp", "Rehearsal", "Waypoint", "Plan", "PlanExecutor",
            "plan_waypoints", "finger_command", "selection_order", "observe_grasp", "TaskScorer", "TaskTarget",
            "affords", "usable", "GraspPolicy", "PolicyInput", "PolicySkill", "POLICIES", "resolve_policy"]

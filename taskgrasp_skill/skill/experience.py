@@ -9,12 +9,12 @@ networks' structure and discretisers stay; their Dirichlet counts grow (`TaskNet
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from taskgrasp_skill.exceptions import InvalidInputError
 from taskgrasp_skill.model_files import HandModels
+from taskgrasp_skill.validation import check_positive
 
 
 @dataclass(frozen=True)
@@ -55,8 +55,7 @@ def learn(models: HandModels, experience: Experience, weight: float = 1.0) -> tu
     """
     if not isinstance(experience, Experience):
         raise InvalidInputError(f"learn takes an Experience; got {type(experience).__name__}")
-    if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight) or weight <= 0:
-        raise InvalidInputError(f"weight must be a positive number; got {weight!r}")
+    weight = check_positive(weight, "weight")
     updated = []
     for task, net in models.networks.items():
         t = experience.target(task)
@@ -66,6 +65,6 @@ def learn(models: HandModels, experience: Experience, weight: float = 1.0) -> tu
         if missing:
             raise InvalidInputError(f"the experience lacks the features {missing} of the {task} network")
         row = {n: [experience.features[n]] for n in net.variables_ if n != net.target}
-        net.partial_fit(row | {net.target: [t]}, sample_weight=[float(weight)])
+        net.partial_fit(row | {net.target: [t]}, sample_weight=[weight])
         updated.append(task)
     return tuple(updated)
