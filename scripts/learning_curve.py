@@ -1,6 +1,6 @@
 """Task success against practice: practise N episodes, learn from them, benchmark the networks alone, repeat.
 
-For each N of --practice (e.g. 0 20 40 80): the robot's first N practice episodes (`taskgrasp practice`,
+For each N of --practice (e.g. 20 40 80) and for none: the robot's first N practice episodes (`taskgrasp practice`,
 run once and reused), the shipped models' robot networks trained again from the database with that
 experience (`train --experience`), and a benchmark of the `bn` policy (the networks' choice, no rehearsal)
 on the split's first --episodes seeds. Writes OUT/curve.csv and OUT/curve.png (task success with its 95%
@@ -45,7 +45,7 @@ def first_episodes(practice: Path, robot: str, n: int, out: Path) -> Path:
 def point(args: argparse.Namespace, n: int) -> dict:
     """One point of the curve: the models trained with the first n practice episodes, benchmarked."""
     out = Path(args.out)
-    tag = f"{n}" if args.weight == 1.0 else f"{n}_w{args.weight:g}"
+    tag = f"{n}" if args.weight == 1.0 or n == 0 else f"{n}_w{args.weight:g}"  # no practice: no weight to name
     models = out / f"models_{tag}"
     if not (models / "manifest.json").exists():
         tmp = out / f".models_{tag}"
@@ -80,7 +80,7 @@ def main() -> None:
     most = max(args.practice)
     if most:
         run_practice(out / "practice", (args.robot,), most, workers=args.workers, scene=args.scene)
-    curve = pd.DataFrame([point(args, n) for n in sorted(set(args.practice))])
+    curve = pd.DataFrame([point(args, n) for n in sorted({0, *args.practice})])  # always beside no practice
     name = "curve" if args.weight == 1.0 else f"curve_w{args.weight:g}"
     curve.to_csv(out / f"{name}.csv", index=False)
     fig, ax = plt.subplots(figsize=(5, 3.5))
